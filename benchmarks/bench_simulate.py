@@ -61,7 +61,7 @@ def ivp_reference(result, scen, gust_scale=1.0):
     from scipy.integrate import solve_ivp
     from scipy.signal import tf2ss
 
-    from gcs_core.model.statespace import _pade_tf
+    from gcs_core.model import pade_coefficients
     from gcs_core.simulation.wind import wind_speed
 
     project = result.project
@@ -72,7 +72,7 @@ def ivp_reference(result, scen, gust_scale=1.0):
     notch = (model.notch_omega, model.notch_zeta_zero, model.notch_zeta_pole) if model.has_notch else None
     Ac, Bc, Cc, Dc = _c_block(KP, KI, KD, on, notch, None, "foh")
     if tau > 0:
-        Ad, Bd, Cd, Dd = (np.atleast_2d(m) for m in tf2ss(*_pade_tf(float(tau), 2)))
+        Ad, Bd, Cd, Dd = (np.atleast_2d(m) for m in tf2ss(*pade_coefficients(float(tau), 2)))
     else:
         Ad, Bd, Cd, Dd = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
     db = result.database

@@ -161,7 +161,7 @@ def run(project, name):
     print(f"  kernels in one thread (_kernels.SPLIT off): {one * 1e3:.1f} ms (median {one_med * 1e3:.1f} ms); "
           f"CPU time per call (all threads): {cpu * 1e3:.1f} ms; {_kernels.n_cpus()} CPUs, load average "
           f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    cached = sum(_kernels.eval_rows_logabs_angle.stats.cache_hits.values()) > 0
+    cached = sum(_kernels.grid_rows.stats.cache_hits.values()) > 0
     print(f"  first (cold) call, numba kernels {'loaded from the on-disk cache' if cached else 'JIT-compiled'}: "
           f"{cold * 1e3:.0f} ms (not part of the warm figure above)")
     print(f"  + zeros, limit cycles at every instant and Nichols data forced: {full * 1e3:.1f} ms "

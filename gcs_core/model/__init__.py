@@ -12,7 +12,8 @@ The loop is broken at the actuator input u; the closed loop is u = −y, 1 + L(s
 
 from .loop import LoopModel, build_loop_model, loop_model_from_design
 from .frequency import open_loop_response, plant_responses
-from .statespace import StackedSS, closed_loop_matrix, open_loop_statespace, plant_statespace
+from .statespace import (StackedSS, closed_loop_matrix, open_loop_statespace, pade_coefficients,
+                         plant_statespace)
 
 __all__ = [
     "LoopModel",
@@ -23,5 +24,6 @@ __all__ = [
     "StackedSS",
     "closed_loop_matrix",
     "open_loop_statespace",
+    "pade_coefficients",
     "plant_statespace",
 ]

@@ -20,7 +20,7 @@ import numpy as np
 from .loop import INTEGRATOR_OFF_POLE, LoopModel
 
 __all__ = ["StackedSS", "series", "plant_statespace", "open_loop_statespace", "closed_loop_matrix",
-           "pade_statespace"]
+           "pade_statespace", "pade_coefficients"]
 
 
 @dataclass(frozen=True)
@@ -75,14 +75,23 @@ def series(first: StackedSS, second: StackedSS) -> StackedSS:
 def _pade_tf(delay: float, order: int):
     import control
 
-    return control.pade(delay, order)
+    num, den = control.pade(delay, order)
+    num, den = np.asarray(num, float), np.asarray(den, float)
+    num.flags.writeable = den.flags.writeable = False
+    return num, den
+
+
+def pade_coefficients(delay: float, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den) of the Padé approximant of e^(−sτ), τ = ``delay`` [s], descending powers of s
+    (``control.pade``; read-only arrays, cached)."""
+    return _pade_tf(float(delay), int(order))
 
 
 def pade_statespace(n: int, delay: float, order: int) -> StackedSS:
     """Padé approximant of e^(−sτ) of the given order, controllable canonical form."""
     from scipy.signal import tf2ss
 
-    num, den = _pade_tf(float(delay), int(order))
+    num, den = pade_coefficients(delay, order)
     A, B, C, D = tf2ss(num, den)
     st = tuple(f"pade{i + 1}" for i in range(A.shape[0]))
     return StackedSS(_stack(n, A), _stack(n, B), _stack(n, C), _stack(n, D), st, ("u",), ("u_delayed",))

@@ -273,34 +273,6 @@ def parabolic_peaks(table, ci, cf, inst, x0, x1, x2, g0, g1, g2, iters):
                 x1[r], g1[r] = vr, gv
 
 
-@njit(**_JIT)
-def merge_rows(w, R, a, lm, start, wn, Rn, an, lmn, sort_rows, ow, oR, oa, olm):
-    """Merge, row by row, the sorted grid (w, R, a, lm) (n, m) with the new points grouped by
-    row (row i owns wn[start[i]:start[i + 1]], sorted by ω unless ``sort_rows``, which sorts
-    them here); a base point goes before a new point of the same ω.  The output rows (n, m + c) are padded with copies of their last point."""
-    n, m = w.shape
-    mc = ow.shape[1]
-    for i in range(n):
-        s0, qe = start[i], start[i + 1]
-        if sort_rows:  # the new points of the row in ω order (stable)
-            order = s0 + np.argsort(wn[s0:qe], kind="mergesort")
-        else:
-            order = np.arange(s0, qe)
-        p, q, o = 0, s0, 0
-        while p < m or q < qe:
-            if q < qe:
-                qq = order[q - s0]
-            if q >= qe or (p < m and w[i, p] <= wn[qq]):
-                ow[i, o], oR[i, o], oa[i, o], olm[i, o] = w[i, p], R[i, p], a[i, p], lm[i, p]
-                p += 1
-            else:
-                ow[i, o], oR[i, o], oa[i, o], olm[i, o] = wn[qq], Rn[qq], an[qq], lmn[qq]
-                q += 1
-            o += 1
-        for k in range(o, mc):
-            ow[i, k], oR[i, k], oa[i, k], olm[i, k] = w[i, m - 1], R[i, m - 1], a[i, m - 1], lm[i, m - 1]
-
-
 @njit(inline="always", **_JIT)
 def _step_flag(wl, wr, al, ar, ll, lr, tau, max_dphase_rad, max_ddb, ln_floor):
     """grid._step_flags for one interval."""
@@ -312,42 +284,242 @@ def _step_flag(wl, wr, al, ar, ll, lr, tau, max_dphase_rad, max_ddb, ln_floor):
             and (wr > wl * (1 + 1e-9)))
 
 
+_EPS = 2.220446049250313e-16
+#: a sweep whose every correction is below this (relative) ends the Aberth iteration: the
+#: convergence is cubic, so the error after such a step is at the rounding level
+_ABERTH_STEP = 1e-8
+
+
 @njit(**_JIT)
-def bisect_intervals(table, ci, cf, idx, wl0, wr0, al0, ar0, ll0, lr0, tau, max_dphase_rad, max_ddb,
-                     ln_floor, passes, oi, ow, oR, oa, olm):
-    """The adaptive passes of ``grid.adaptive_grid``, interval by interval (depth first, at most
-    ``passes`` levels): the geometric midpoint of each flagged interval is evaluated and its
-    halves checked again.  Writes the new points to (oi, ow, oR, oa, olm); returns their
-    number, or −1 when the output arrays are too small."""
-    cap = ow.size
-    cnt = 0
-    sw = np.empty((passes + 1, 7))  # stack: wl, wr, al, ar, ll, lr, level
-    for r in range(idx.size):
-        t = table[idx[r]]
-        top = 0
-        sw[0, 0], sw[0, 1], sw[0, 2], sw[0, 3] = wl0[r], wr0[r], al0[r], ar0[r]
-        sw[0, 4], sw[0, 5], sw[0, 6] = ll0[r], lr0[r], 0.0
-        top = 1
-        while top:
-            top -= 1
-            wl, wr, al, ar, ll, lr, lev = (sw[top, 0], sw[top, 1], sw[top, 2], sw[top, 3], sw[top, 4],
-                                           sw[top, 5], sw[top, 6])
-            if lev >= passes:
+def _aberth(a, absa, z, maxit):
+    """Aberth–Ehrlich iteration (Gauss–Seidel updates) for the roots of the real polynomial
+    with ascending coefficients ``a`` (monic), from the approximations ``z`` (in place).
+    The iteration ends after a sweep in which every root's correction was below
+    ``_ABERTH_STEP``·|z_r| or |p(z_r)| was at the rounding level of Horner's rule,
+    4·d·ε·Σ|a_k||z_r|^k (z_r is then an exact root of a polynomial whose coefficients differ by
+    that relative amount).  Returns the sweeps used, or −1 without convergence."""
+    d = a.size - 1
+    for it in range(maxit):
+        moved = False
+        for r in range(d):
+            x = z[r]
+            ax = abs(x)
+            p = complex(a[d], 0.0)
+            dp = complex(0.0, 0.0)
+            bound = absa[d]
+            for k in range(d - 1, -1, -1):
+                dp = dp * x + p
+                p = p * x + a[k]
+                bound = bound * ax + absa[k]
+            if p == 0:
                 continue
-            if cnt >= cap:
+            if dp == 0:
                 return -1
-            wm = math.sqrt(wl * wr)
-            rm = _r_point(t, ci, cf, wm)
-            lmm = math.log(abs(rm)) if rm != 0 else -np.inf
-            am = math.atan2(rm.imag, rm.real)
-            oi[cnt], ow[cnt], oR[cnt], oa[cnt], olm[cnt] = idx[r], wm, rm, am, lmm
-            cnt += 1
-            if _step_flag(wm, wr, am, ar, lmm, lr, tau, max_dphase_rad, max_ddb, ln_floor):
-                sw[top, 0], sw[top, 1], sw[top, 2], sw[top, 3] = wm, wr, am, ar
-                sw[top, 4], sw[top, 5], sw[top, 6] = lmm, lr, lev + 1
-                top += 1
-            if _step_flag(wl, wm, al, am, ll, lmm, tau, max_dphase_rad, max_ddb, ln_floor):
-                sw[top, 0], sw[top, 1], sw[top, 2], sw[top, 3] = wl, wm, al, am
-                sw[top, 4], sw[top, 5], sw[top, 6] = ll, lmm, lev + 1
-                top += 1
-    return cnt
+            ratio = p / dp
+            sr = 0.0
+            si = 0.0
+            for j in range(d):
+                if j != r:  # 1/(x − z_j) = conj(δ)/|δ|²
+                    dr = x.real - z[j].real
+                    di = x.imag - z[j].imag
+                    q = 1.0 / (dr * dr + di * di)
+                    sr += dr * q
+                    si -= di * q
+            w = ratio / (1.0 - ratio * complex(sr, si))
+            if not (math.isfinite(w.real) and math.isfinite(w.imag)):
+                return -1
+            z[r] = x - w
+            if abs(w) > _ABERTH_STEP * ax and abs(p) > 4.0 * d * _EPS * bound:
+                moved = True
+        if not moved:
+            return it + 1
+    return -1
+
+
+@njit(**_JIT)
+def _conjugate_pairs(z, rel):
+    """Make the roots of a real polynomial exactly conjugate-symmetric: |Im| ≤ rel·|z| is real;
+    every root with Im > 0 is paired with the nearest root to its conjugate.  False when the
+    roots cannot be paired (the caller then falls back to the eigenvalue solver)."""
+    d = z.size
+    used = np.zeros(d, np.bool_)
+    for r in range(d):
+        if abs(z[r].imag) <= rel * abs(z[r]):
+            z[r] = complex(z[r].real, 0.0)
+            used[r] = True
+    for r in range(d):
+        if used[r] or z[r].imag < 0:
+            continue
+        best, bd = -1, np.inf
+        c = z[r].conjugate()
+        for j in range(d):
+            if not used[j] and j != r and z[j].imag < 0:
+                dj = abs(z[j] - c)
+                if dj < bd:
+                    best, bd = j, dj
+        if best < 0 or bd > 1e-6 * abs(z[r]):
+            return False
+        m = 0.5 * (z[r] + z[best].conjugate())
+        z[r], z[best] = m, m.conjugate()
+        used[r] = used[best] = True
+    for r in range(d):
+        if not used[r]:
+            return False
+    return True
+
+
+@njit(**_JIT)
+def aberth_continuation(chi, z0, maxit, out, ok):
+    """Roots of the polynomials chi (n, d + 1) (ascending, monic) row after row, each row started
+    from the roots of the previous converged row (``z0`` for the first): out (n, d), ok (n,)
+    False where the iteration did not converge or the roots could not be paired."""
+    n, m = chi.shape
+    z = z0.copy()
+    absa = np.empty(m)
+    for i in range(n):
+        a = chi[i]
+        for k in range(m):
+            absa[k] = abs(a[k])
+        trial = z.copy()
+        it = _aberth(a, absa, trial, maxit)
+        good = it >= 0 and _conjugate_pairs(trial, 1e-12)
+        ok[i] = good
+        for r in range(m - 1):
+            out[i, r] = trial[r]
+        if good:
+            z = trial
+
+
+@njit(**_JIT)
+def grid_rows(table, ci, cf, wb, tau, max_dphase_rad, max_ddb, ln_floor, passes,
+              ow, oR, oa, olm, oph, count):
+    """The whole adaptive grid of ``grid.adaptive_grid`` row by row, in one pass: R, ln|R| and
+    arg R on the base row ``wb[i]``; every flagged interval bisected depth first (at most
+    ``passes`` levels: the geometric midpoint of a flagged interval is evaluated and its halves
+    checked again) and its new points sorted and written in place after its left end, so the output row is sorted without a merge; then the unwrapped
+    phase of L [deg] (``grid.unwrap_phase_deg``).  Writes ``count[i]`` points to row i of the
+    outputs (n, cap), or count[i] = −1 when cap is too small."""
+    n, m = wb.shape
+    cap = ow.shape[1]
+    bR = np.empty(m, np.complex128)
+    ba = np.empty(m)
+    bl = np.empty(m)
+    nmax = (1 << passes) - 1 if passes > 0 else 0
+    nw = np.empty(nmax)
+    nR = np.empty(nmax, np.complex128)
+    na = np.empty(nmax)
+    nl = np.empty(nmax)
+    sw = np.empty((passes + 1, 7))
+    two_pi = 2.0 * np.pi
+    for i in range(n):
+        t = table[i]
+        for k in range(m):
+            r = _r_point(t, ci, cf, wb[i, k])
+            bR[k] = r
+            bl[k] = math.log(abs(r)) if r != 0 else -np.inf
+            ba[k] = math.atan2(r.imag, r.real)
+        o = 0
+        over = False
+        for k in range(m):
+            if o >= cap:
+                over = True
+                break
+            ow[i, o], oR[i, o], oa[i, o], olm[i, o] = wb[i, k], bR[k], ba[k], bl[k]
+            o += 1
+            if k == m - 1 or passes <= 0:
+                continue
+            if not _step_flag(wb[i, k], wb[i, k + 1], ba[k], ba[k + 1], bl[k], bl[k + 1], tau,
+                              max_dphase_rad, max_ddb, ln_floor):
+                continue
+            cnt = 0
+            sw[0, 0], sw[0, 1], sw[0, 2], sw[0, 3] = wb[i, k], wb[i, k + 1], ba[k], ba[k + 1]
+            sw[0, 4], sw[0, 5], sw[0, 6] = bl[k], bl[k + 1], 0.0
+            top = 1
+            while top:
+                top -= 1
+                wl, wr, al, ar, ll, lr, lev = (sw[top, 0], sw[top, 1], sw[top, 2], sw[top, 3],
+                                               sw[top, 4], sw[top, 5], sw[top, 6])
+                if lev >= passes:
+                    continue
+                wm = math.sqrt(wl * wr)
+                rm = _r_point(t, ci, cf, wm)
+                lmm = math.log(abs(rm)) if rm != 0 else -np.inf
+                am = math.atan2(rm.imag, rm.real)
+                nw[cnt], nR[cnt], na[cnt], nl[cnt] = wm, rm, am, lmm
+                cnt += 1
+                if _step_flag(wm, wr, am, ar, lmm, lr, tau, max_dphase_rad, max_ddb, ln_floor):
+                    sw[top, 0], sw[top, 1], sw[top, 2], sw[top, 3] = wm, wr, am, ar
+                    sw[top, 4], sw[top, 5], sw[top, 6] = lmm, lr, lev + 1
+                    top += 1
+                if _step_flag(wl, wm, al, am, ll, lmm, tau, max_dphase_rad, max_ddb, ln_floor):
+                    sw[top, 0], sw[top, 1], sw[top, 2], sw[top, 3] = wl, wm, al, am
+                    sw[top, 4], sw[top, 5], sw[top, 6] = ll, lmm, lev + 1
+                    top += 1
+            for p in range(1, cnt):  # insertion sort by ω (the points are distinct)
+                x, xr, xa, xl = nw[p], nR[p], na[p], nl[p]
+                q = p - 1
+                while q >= 0 and nw[q] > x:
+                    nw[q + 1], nR[q + 1], na[q + 1], nl[q + 1] = nw[q], nR[q], na[q], nl[q]
+                    q -= 1
+                nw[q + 1], nR[q + 1], na[q + 1], nl[q + 1] = x, xr, xa, xl
+            if o + cnt > cap:
+                over = True
+                break
+            for p in range(cnt):
+                ow[i, o], oR[i, o], oa[i, o], olm[i, o] = nw[p], nR[p], na[p], nl[p]
+                o += 1
+        if over:
+            count[i] = -1
+            continue
+        count[i] = o
+        x = oa[i, 0] - tau * ow[i, 0]
+        x = x - two_pi * np.rint(x / two_pi)
+        p0 = x * (180.0 / np.pi)
+        if p0 > 0.5:
+            p0 -= 360.0
+        oph[i, 0] = p0
+        acc = 0.0
+        for k in range(1, o):
+            d = oa[i, k] - oa[i, k - 1]
+            d = d - two_pi * np.rint(d / two_pi)
+            acc += d - tau * (ow[i, k] - ow[i, k - 1])
+            oph[i, k] = p0 + acc * (180.0 / np.pi)
+
+
+@njit(**_JIT)
+def pad_rows(count, width, ow, oR, oa, olm, oph):
+    """Pad row i from count[i] to ``width`` with copies of its last point."""
+    for i in range(count.size):
+        c = count[i]
+        for k in range(c, width):
+            ow[i, k], oR[i, k], oa[i, k] = ow[i, c - 1], oR[i, c - 1], oa[i, c - 1]
+            olm[i, k], oph[i, k] = olm[i, c - 1], oph[i, c - 1]
+
+
+@njit(**_JIT)
+def crossing_brackets(phase, lnmag, fill, ip, kp, target, ig, kg):
+    """The brackets of ``margins.grid_crossings``: the intervals (i, k) where
+    floor((φ + 180°)/360°) changes (one bracket per −180° + 360°·j passed, target j) and where
+    ln|L| changes sign.  Returns (number of phase brackets, number of gain brackets); with
+    ``fill`` it also writes them (row-major order)."""
+    n, m = phase.shape
+    cp = 0
+    cg = 0
+    for i in range(n):
+        ml = math.floor((phase[i, 0] + 180.0) / 360.0)
+        pl = lnmag[i, 0] > 0
+        for k in range(m - 1):
+            mr = math.floor((phase[i, k + 1] + 180.0) / 360.0)
+            pr = lnmag[i, k + 1] > 0
+            if mr != ml and math.isfinite(mr) and math.isfinite(ml):
+                lo = min(ml, mr)
+                for j in range(int(abs(mr - ml))):
+                    if fill:
+                        ip[cp], kp[cp], target[cp] = i, k, 360.0 * (lo + 1 + j) - 180.0
+                    cp += 1
+            if pr != pl:
+                if fill:
+                    ig[cg], kg[cg] = i, k
+                cg += 1
+            ml, pl = mr, pr
+    return cp, cg

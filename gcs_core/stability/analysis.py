@@ -21,7 +21,8 @@ from .describing import LimitCycle, df_locus, nozzle_nonlinearities, predict_lim
 from .fastloop import LoopEvaluator
 from .grid import FrequencyGrid, adaptive_grid
 from .margins import FLEX_BAND, Crossings, flex_peaks, grid_crossings, phase_margins, stability_interval
-from .poles import closed_loop_poles, loop_zeros, max_real_part
+from .charpoly import closed_loop_poles_poly, closed_loop_polynomial
+from .poles import loop_zeros, max_real_part
 
 __all__ = ["StabilityResult", "NicholsData", "analyze", "analyze_model", "DEFAULT_FLEX_GAIN_DB",
            "DEFAULT_FLEX_PM_DEG"]
@@ -97,7 +98,6 @@ class StabilityResult:
     passes: dict
     requirements: dict
     model: LoopModel
-    loop: StackedSS
     warnings: tuple[str, ...] = ()
     #: the frequency grid (ω, R = L·e^(jωτ), unwrapped phase, ln|L|)
     grid: FrequencyGrid | None = field(default=None, repr=False, compare=False)
@@ -110,6 +110,12 @@ class StabilityResult:
         if key not in self.__dict__:
             object.__setattr__(self, key, make())
         return self.__dict__[key]
+
+    @property
+    def loop(self) -> StackedSS:
+        """The stacked state-space open loop (Padé delay) of every instant, the model of
+        ``loops.npz`` (built on first access)."""
+        return self._lazy("_loop", lambda: open_loop_statespace(self.model))
 
     @property
     def L(self) -> np.ndarray:
@@ -233,11 +239,11 @@ def analyze_model(model: LoopModel, requirements: Requirements | None = None, *,
                   warnings: tuple[str, ...] = ()) -> StabilityResult:
     """The full analysis of a :class:`LoopModel` (see :func:`analyze`)."""
     n = model.n
-    ol = open_loop_statespace(model)
-    # the stacked eigenvalues (LAPACK, GIL released) run in a worker thread while this one
-    # builds the grid and the crossings (numba kernels, GIL released too, their second halves
-    # on the other worker thread: _kernels.split)
-    poles_job = _kernels.pool().submit(closed_loop_poles, model, ol)
+    # the closed-loop poles (roots of the characteristic polynomials, numba kernel, GIL
+    # released) are found in a worker thread while this one builds the grid and the crossings
+    # (numba kernels too, their second halves on the other worker thread: _kernels.split); the
+    # polynomials (numpy) are built here first, so the two threads do not contend for the GIL
+    poles_job = _kernels.pool().submit(closed_loop_poles_poly, model, 1.0, closed_loop_polynomial(model))
     ev = LoopEvaluator(model)
     grid = adaptive_grid(model, frequency_range=frequency_range, evaluator=ev, **(grid_options or {}))
     cr = grid_crossings(ev, grid.omega, grid.phase_deg, grid.arg_R, grid.lnmag)
@@ -277,7 +283,7 @@ def analyze_model(model: LoopModel, requirements: Requirements | None = None, *,
         k_low=k_low, k_high=k_high, omega_gm_low=w_low, omega_gm_high=w_high, pm_deg=pm, omega_pm=w_pm,
         delay_margin_s=dm, omega_dm=w_dm, bend_peak_db=peak, bend_peak_omega=peak_w, bend_pm_deg=bpm,
         bend_class=cls, poles=poles, poles_hidden=hidden, crossings=cr, omega=grid.omega,
-        passes=passes, requirements=req, model=model, loop=ol,
+        passes=passes, requirements=req, model=model,
         warnings=tuple(model.warnings) + tuple(warnings), grid=grid, with_zeros=bool(zeros),
         limit_cycle_instants=lc_inst,
     )

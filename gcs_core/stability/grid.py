@@ -174,46 +174,6 @@ def _merge_points(w, R, a, lm, ii, wn, Rn, an, lmn):
     return out
 
 
-def _bisect_jit(ev, w, a, lm, i, k, tau, max_dphase_deg, max_ddb, passes):
-    """The adaptive passes in the numba kernel: [(rows, ω, R, arg R, ln|R|)] of the new points."""
-    if i.size == 0 or passes <= 0:
-        return []
-    ends = (i.astype(np.int64), w[i, k], w[i, k + 1], a[i, k], a[i, k + 1], lm[i, k], lm[i, k + 1])
-    opts = (float(tau), float(np.deg2rad(max_dphase_deg)), float(max_ddb), float(_LN_MINUS_80DB), int(passes))
-
-    def block(lo, hi):  # the intervals lo:hi (the kernel's output order is the interval order)
-        cap = 8 * (hi - lo) + 64
-        while True:
-            out = (np.empty(cap, np.int64), np.empty(cap), np.empty(cap, complex), np.empty(cap), np.empty(cap))
-            cnt = _kernels.bisect_intervals(ev.table, ev.ci, ev.cf, *(x[lo:hi] for x in ends), *opts, *out)
-            if cnt >= 0:
-                return tuple(x[:cnt] for x in out)
-            cap *= 4
-
-    return [b for b in _kernels.split(i.size, block) if b[0].size]
-
-
-def _merge_points_jit(w, R, a, lm, ii, wn, Rn, an, lmn):
-    """:func:`_merge_points` by a two-pointer merge per row (numba kernel); the new points
-    are put in (row, ω) order first (a base point precedes a new point of equal ω there too)."""
-    n, m = w.shape
-    counts = np.bincount(ii, minlength=n)
-    start = np.zeros(n + 1, np.int64)
-    np.cumsum(counts, out=start[1:])
-    shape = (n, m + int(counts.max()))
-    out = [np.empty(shape), np.empty(shape, complex), np.empty(shape), np.empty(shape)]
-    if np.all(ii[1:] >= ii[:-1]):  # already grouped by row (the bisection kernel's order)
-        pts = (wn, Rn, an, lmn)
-    else:
-        o = np.argsort(ii, kind="stable")
-        pts = (wn[o], Rn[o], an[o], lmn[o])
-    base = [np.ascontiguousarray(x) for x in (w, R, a, lm)]
-    pts = [np.ascontiguousarray(x) for x in pts]
-    _kernels.split(n, lambda lo, hi: _kernels.merge_rows(*(x[lo:hi] for x in base), start[lo:hi + 1], *pts,
-                                                           True, *(x[lo:hi] for x in out)))
-    return out
-
-
 def unwrap_phase_deg(omega, a, tau):
     """Unwrapped phase of L = R·e^(−jωτ) [deg] from a = arg R [rad] along each row: wrapped
     steps of arg R minus the exact delay steps, started in (−360°, 0.5°]."""
@@ -236,15 +196,13 @@ def adaptive_grid(model: LoopModel, *, per_decade: int = 10, cluster_points: int
     ev = evaluator or LoopEvaluator(model)
     tau = ev.tau
     w = base_grid(model, per_decade, cluster_points, frequency_range)
+    if ev.jit:
+        return _adaptive_grid_jit(ev, w, max_dphase_deg, max_ddb, passes)
     R, lm, a = ev.R_logabs_angle(w)
     flag = _step_flags(w[:, :-1], w[:, 1:], a[:, :-1], a[:, 1:], lm[:, :-1], lm[:, 1:], tau,
                        max_dphase_deg, max_ddb)
     i, k = np.nonzero(flag)
-    if ev.jit:
-        new = _bisect_jit(ev, w, a, lm, i, k, tau, max_dphase_deg, max_ddb, passes)
-        passes = 0
-    else:
-        new = []
+    new = []
     iv = [w[i, k], w[i, k + 1], R[i, k], R[i, k + 1], a[i, k], a[i, k + 1], lm[i, k], lm[i, k + 1]]
     for _ in range(passes):
         if i.size == 0:
@@ -261,5 +219,42 @@ def adaptive_grid(model: LoopModel, *, per_decade: int = 10, cluster_points: int
         iv = [x[f] for x in iv]
     if new:
         cat = [np.concatenate(x) for x in zip(*new)]
-        w, R, a, lm = (_merge_points_jit if ev.jit else _merge_points)(w, R, a, lm, *cat)
+        w, R, a, lm = _merge_points(w, R, a, lm, *cat)
     return FrequencyGrid(w, R, unwrap_phase_deg(w, a, tau), lm, tau, a)
+
+
+def _adaptive_grid_jit(ev, w, max_dphase_deg, max_ddb, passes) -> FrequencyGrid:
+    """:func:`adaptive_grid` in the fused numba kernel ``_kernels.grid_rows`` (evaluation,
+    bisection, in-place sorted insertion and unwrapping, row by row, rows split over two
+    threads).  The output rows have room for ``extra`` new points each; rows that need more
+    are computed again with four times the room."""
+    n, m = w.shape
+    w = np.ascontiguousarray(w)
+    opts = (float(ev.tau), float(np.deg2rad(max_dphase_deg)), float(max_ddb), float(_LN_MINUS_80DB),
+            int(passes))
+    extra = max(128, m)
+    rows = np.arange(n)
+    out = None
+    while rows.size:
+        cap = m + extra
+        o = (np.empty((rows.size, cap)), np.empty((rows.size, cap), complex), np.empty((rows.size, cap)),
+             np.empty((rows.size, cap)), np.empty((rows.size, cap)))
+        cnt = np.empty(rows.size, np.int64)
+        t, wr = np.ascontiguousarray(ev.table[rows]), w[rows]
+        _kernels.split(rows.size, lambda lo, hi: _kernels.grid_rows(
+            t[lo:hi], ev.ci, ev.cf, wr[lo:hi], *opts, *(x[lo:hi] for x in o), cnt[lo:hi]))
+        if out is None:
+            out, count = list(o), cnt
+        else:  # the rows that overflowed, into wider arrays
+            width = max(out[0].shape[1], cap)
+            out = [np.concatenate([x, np.empty((n, width - x.shape[1]), x.dtype)], axis=1)
+                   if x.shape[1] < width else x for x in out]
+            for x, y in zip(out, o):
+                x[rows, :cap] = y
+            count[rows] = cnt
+        rows = rows[cnt < 0]
+        extra *= 4
+    width = int(count.max())
+    _kernels.pad_rows(count, width, *out)
+    w, R, a, lm, ph = (x[:, :width] for x in out)
+    return FrequencyGrid(w, R, ph, lm, ev.tau, a)

@@ -177,13 +177,9 @@ def find_crossings(model: LoopModel, omega: np.ndarray, L: np.ndarray, phase: np
     return grid_crossings(ev, omega, phase, a, lnmag, iters)
 
 
-def grid_crossings(ev: LoopEvaluator, omega, phase, a, lnmag, iters: int = 30) -> Crossings:
-    """Every −180° (mod 360°) and 0 dB crossing: brackets from the grid (``phase`` unwrapped
-    [deg], ``a`` = arg R [rad], ``lnmag`` = ln|L|), all refined in one pass.  An interval whose
-    phase passes several −180° + 360°·j (possible only where |L| < −80 dB, where the grid is not
-    refined) gets one bracket per crossing."""
-    model = ev.model
-    t = model.t_s
+def _brackets_numpy(phase, lnmag):
+    """(ip, kp, target, ig, kg): the phase brackets (interval (ip, kp), target phase [deg]) and
+    the gain brackets (ig, kg) of :func:`grid_crossings`, row-major."""
     # -- phase brackets: floor((φ + 180)/360) changes across an interval ----------------------
     m = np.floor((phase + 180.0) / 360.0)
     dm = m[:, 1:] - m[:, :-1]
@@ -199,6 +195,24 @@ def grid_crossings(ev: LoopEvaluator, omega, phase, a, lnmag, iters: int = 30) -
     # -- gain brackets: sign change of ln|L| --------------------------------------------------
     pos = lnmag > 0
     ig, kg = np.nonzero(pos[:, 1:] != pos[:, :-1])
+    return ip, kp, target, ig, kg
+
+
+def grid_crossings(ev: LoopEvaluator, omega, phase, a, lnmag, iters: int = 30) -> Crossings:
+    """Every −180° (mod 360°) and 0 dB crossing: brackets from the grid (``phase`` unwrapped
+    [deg], ``a`` = arg R [rad], ``lnmag`` = ln|L|), all refined in one pass.  An interval whose
+    phase passes several −180° + 360°·j (possible only where |L| < −80 dB, where the grid is not
+    refined) gets one bracket per crossing."""
+    model = ev.model
+    t = model.t_s
+    if ev.jit:  # the same brackets from the numba kernel (a counting pass, then a filling one)
+        ph_, lm_ = np.ascontiguousarray(phase), np.ascontiguousarray(lnmag)
+        types = (np.int64, np.int64, float, np.int64, np.int64)
+        cp, cg = _kernels.crossing_brackets(ph_, lm_, False, *(np.empty(0, d) for d in types))
+        ip, kp, target, ig, kg = (np.empty(c, d) for c, d in zip((cp, cp, cp, cg, cg), types))
+        _kernels.crossing_brackets(ph_, lm_, True, ip, kp, target, ig, kg)
+    else:
+        ip, kp, target, ig, kg = _brackets_numpy(phase, lnmag)
     i = np.concatenate([ip, ig])
     k = np.concatenate([kp, kg])
     is_phase = np.arange(i.size) < ip.size

@@ -1,5 +1,6 @@
 """The two-thread split of the stability kernels (``_kernels.split``) against one call in one
-thread: every figure bit-identical, and the poles identical to ``closed_loop_poles``."""
+thread: every figure bit-identical, and the poles identical to ``closed_loop_poles_poly`` and
+equal (as sets) to the eigenvalues of the state-space closed loop."""
 
 import threading
 
@@ -10,6 +11,7 @@ from gcs_core.model import loop_model_from_design
 from gcs_core.pipeline import design
 from gcs_core.project import load_project
 from gcs_core.stability import _kernels, analyze_model
+from gcs_core.stability.charpoly import closed_loop_poles_poly
 from gcs_core.stability.poles import closed_loop_poles
 
 from stability_helpers import make_model
@@ -57,21 +59,26 @@ def test_split_is_bit_identical_to_one_thread(make, synthetic_project, monkeypat
     split, one = _run(model, monkeypatch, True), _run(model, monkeypatch, False)
     _assert_same(split, one)
     assert split.crossings.phase.omega.size > 0 and split.crossings.gain.omega.size > 0
-    poles, hidden = closed_loop_poles(model, split.loop)
+    poles, hidden = closed_loop_poles_poly(model)
     np.testing.assert_array_equal(split.poles, poles)
     np.testing.assert_array_equal(split.poles_hidden, hidden)
+    eig, eig_hidden = closed_loop_poles(model, split.loop)
+    for i in range(model.n):
+        np.testing.assert_allclose(np.sort_complex(poles[i]), np.sort_complex(eig[i]), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.sort_complex(poles[i][hidden[i]]), np.sort_complex(eig[i][eig_hidden[i]]),
+                                   rtol=1e-9, atol=1e-9)
 
 
 def test_split_runs_the_second_half_on_a_worker_thread(monkeypatch):
     """The split path really hands work to another thread (the test above is not vacuous)."""
     seen = set()
-    real = _kernels.eval_rows_logabs_angle
+    real = _kernels.grid_rows
 
     def spy(*args):
         seen.add(threading.get_ident())
         return real(*args)
 
-    monkeypatch.setattr(_kernels, "eval_rows_logabs_angle", spy)
+    monkeypatch.setattr(_kernels, "grid_rows", spy)
     _run(_varied(), monkeypatch, True)
     assert len(seen) == 2 and threading.get_ident() in seen
 

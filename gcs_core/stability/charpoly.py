@@ -1,0 +1,154 @@
+"""Closed-loop characteristic polynomials and their roots, stacked over instants
+(``docs/stability.md`` § poles).
+
+The loop of ``docs/stability.md`` is a chain of SISO blocks, so the characteristic polynomial
+of the closed loop u = −k·y is, without any cancellation,
+
+    χ(s) = den(s)·Dp(s) + k·num(s)·Np(s),      R(s) = num/den,   e^(−sτ) ≈ Np/Dp (Padé),
+
+with den the product of every block's denominator (s of the integrator, the rigid plant Dr,
+each bending mode Dᵢ, the gyro, the actuator, the notch) and num the matching numerator:
+
+    num = (P + Rd)·Nr·ΠDᵢ + Dr·Σᵢ kᵢ(σ'ᵢ·P + σᵢ·Rd)·Π_{l≠i}D_l,   × ω_a² × notch numerator,
+    P = (KI + KP·s)·D_g,   Rd = KD·ω_g²·s²   (D_g = 1, ω_g² = 1 without gyro).
+
+χ has the degree of the state-space model (``open_loop_statespace``) and the same roots: the
+closed-loop eigenvalues.  Where the integrator is off, KI = 0 and χ = s·q(s); the factor s is
+replaced by (s + INTEGRATOR_OFF_POLE), the decoupled placeholder mode of the state-space model.
+
+Roots: :func:`closed_loop_poles_poly` runs the Aberth–Ehrlich iteration of
+``_kernels.aberth_continuation`` instant after instant, each instant started from the roots
+of the previous one (the roots move little between instants, so 2–4 iterations suffice and
+each slot follows one pole along the flight).  Instants where it does not converge fall back to
+``np.linalg.eigvals`` of the state-space closed loop.  The tests compare the result with the
+eigenvalues of the state-space matrices at every instant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import LoopModel, open_loop_statespace, pade_coefficients
+from ..model.loop import INTEGRATOR_OFF_POLE
+from . import _kernels
+from .poles import closed_loop_poles, hidden_mask
+
+__all__ = ["loop_polynomials", "closed_loop_polynomial", "closed_loop_poles_poly"]
+
+#: Aberth iterations per instant before the instant falls back to the eigenvalue solver.
+MAX_ITER = 60
+
+
+def _pmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Product of polynomials in ascending coefficients, batched: (n, da) × (n, db) → (n, da + db − 1)
+    (either may also be a constant (d,) polynomial)."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    if a.shape[1] < b.shape[1]:
+        a, b = b, a
+    n = max(a.shape[0], b.shape[0])
+    out = np.zeros((n, a.shape[1] + b.shape[1] - 1))
+    for k in range(b.shape[1]):
+        out[:, k:k + a.shape[1]] += a * b[:, k:k + 1]
+    return out
+
+
+def _padd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    m = max(a.shape[1], b.shape[1])
+    out = np.zeros((max(a.shape[0], b.shape[0]), m))
+    out[:, :a.shape[1]] += a
+    out[:, :b.shape[1]] += b
+    return out
+
+
+def _quad(w2, dw, n):
+    """s² + dw·s + w2, (n, 3) ascending."""
+    return np.column_stack([np.broadcast_to(w2, (n,)), np.broadcast_to(dw, (n,)), np.ones(n)])
+
+
+def loop_polynomials(model: LoopModel) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den): ascending real coefficients (n, deg + 1) of the delay-free part R(s) of L,
+    den monic and of the state-space order without the Padé states."""
+    m, n = model, model.n
+    on = np.asarray(m.integrator_on, bool)
+    KP = np.asarray(m.KP, float)
+    KI = np.where(on, np.asarray(m.KI, float), 0.0)
+    KD = np.asarray(m.KD, float)
+    Ma, Mb, Mq = (np.broadcast_to(np.asarray(x, float), (n,)) for x in (m.M_alpha, m.M_beta, m.M_q))
+    if m.plant == "detailed":
+        inv_u = 1.0 / np.asarray(m.U, float)
+        za, zb = m.Z_alpha * inv_u, m.Z_beta * inv_u
+        Nr = np.column_stack([-(Mb * za - Ma * zb), -Mb])
+        Dr = np.column_stack([Ma * m.g * inv_u, Mq * za - Ma, Mq + za, np.ones(n)])
+    else:
+        Nr = -Mb[:, None]
+        Dr = np.column_stack([-Ma, Mq, np.ones(n)])
+    if m.rate_gyro is not None:
+        g = m.rate_gyro
+        Dg = _quad(g.omega**2, 2.0 * g.zeta * g.omega, n)
+        g2 = g.omega**2
+    else:
+        Dg, g2 = np.ones((n, 1)), 1.0
+    P = _pmul(np.column_stack([KI, KP]), Dg)
+    Rd = np.zeros((n, 3))
+    Rd[:, 2] = KD * g2
+    modes = [_quad(m.bend_omega[:, j]**2, 2.0 * m.bend_zeta[:, j] * m.bend_omega[:, j], n)
+             for j in range(m.n_modes)]
+    prod = np.ones((n, 1))
+    for D in modes:
+        prod = _pmul(prod, D)
+    num = _pmul(_pmul(_padd(P, Rd), Nr), prod)
+    for j in range(m.n_modes):
+        others = np.ones((n, 1))
+        for l, D in enumerate(modes):
+            if l != j:
+                others = _pmul(others, D)
+        term = _padd(P * m.bend_slope_att[:, j:j + 1], Rd * m.bend_slope_gyro[:, j:j + 1])
+        num = _padd(num, _pmul(_pmul(Dr, term * m.bend_gain[:, j:j + 1]), others))
+    den = _pmul(_pmul(Dr, prod), np.array([0.0, 1.0]))
+    den = _pmul(den, Dg)
+    a = m.actuator
+    if a is not None:
+        num = num * a.omega**2
+        den = _pmul(den, np.array([a.omega**2, 2.0 * a.zeta * a.omega, 1.0]))
+    if m.has_notch:
+        w = np.asarray(m.notch_omega, float)
+        num = _pmul(num, _quad(w * w, 2.0 * m.notch_zeta_zero * w, n))
+        den = _pmul(den, _quad(w * w, 2.0 * m.notch_zeta_pole * w, n))
+    return num, den
+
+
+def closed_loop_polynomial(model: LoopModel, k=1.0) -> np.ndarray:
+    """χ(s) of the loop closed by u = −k·y (Padé delay), monic, ascending (n, nx + 1); ``k``
+    scalar or (n,).  Integrator off: the root s = 0 of χ is moved to −INTEGRATOR_OFF_POLE."""
+    num, den = loop_polynomials(model)
+    if model.delay > 0:
+        pn, pd = pade_coefficients(model.delay, model.pade_order)
+        num, den = _pmul(num, pn[::-1]), _pmul(den, pd[::-1])
+    k = np.reshape(np.asarray(k, float), (-1, 1))
+    chi = _padd(den, k * num)
+    off = ~np.asarray(model.integrator_on, bool)
+    if np.any(off):  # χ = s·q: replace s by (s + c)
+        q = chi[off, 1:]
+        chi[off] = _pmul(q, np.array([INTEGRATOR_OFF_POLE, 1.0]))
+    return chi / chi[:, -1:]
+
+
+def closed_loop_poles_poly(model: LoopModel, k=1.0, chi: np.ndarray | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """(poles (n, nx) complex [rad/s], hidden (n, nx) bool) of the loop closed by u = −k·y, as the
+    roots of :func:`closed_loop_polynomial` (``chi`` when given; see the module doc); the same as
+    ``poles.closed_loop_poles`` up to rounding, in pole-tracking order."""
+    chi = np.ascontiguousarray(closed_loop_polynomial(model, k) if chi is None else chi)
+    n, d = chi.shape[0], chi.shape[1] - 1
+    out = np.empty((n, d), complex)
+    ok = np.zeros(n, np.bool_)
+    if n and d:
+        z0 = np.roots(chi[0, ::-1]).astype(complex)
+        if z0.size == d and np.all(np.isfinite(z0)):
+            _kernels.aberth_continuation(chi, z0, MAX_ITER, out, ok)
+    bad = np.nonzero(~ok)[0]
+    if bad.size:  # the eigenvalue solver where the iteration did not converge
+        sub = model.select(bad)
+        out[bad] = closed_loop_poles(sub, open_loop_statespace(sub), k if np.ndim(k) == 0 else
+                                     np.asarray(k)[bad])[0]
+    return out, hidden_mask(model, out)
