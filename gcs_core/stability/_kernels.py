@@ -139,6 +139,15 @@ def _r_point(t, ci, cf, w):
     return num / den
 
 
+@njit(inline="always", **_JIT)
+def _log_abs(r):
+    """ln|r| as ½·ln(re² + im²) (no hypot), by way of |r| where the square under- or overflows."""
+    x2 = r.real * r.real + r.imag * r.imag
+    if x2 > 1e-290 and x2 < 1e290:
+        return 0.5 * math.log(x2)
+    return math.log(abs(r)) if r != 0 else -np.inf
+
+
 @njit(**_JIT)
 def eval_points(table, ci, cf, w, idx, out):
     """out[p] = R(j·w[p]) of instant idx[p] (1-D arrays)."""
@@ -163,7 +172,7 @@ def eval_rows_logabs_angle(table, ci, cf, w, out, lm, ang):
         for k in range(w.shape[1]):
             r = _r_point(t, ci, cf, w[i, k])
             out[i, k] = r
-            lm[i, k] = math.log(abs(r)) if r != 0 else -np.inf
+            lm[i, k] = _log_abs(r)
             ang[i, k] = math.atan2(r.imag, r.real)
 
 
@@ -173,13 +182,19 @@ def eval_points_logabs_angle(table, ci, cf, w, idx, out, lm, ang):
     for p in range(w.size):
         r = _r_point(table[idx[p]], ci, cf, w[p])
         out[p] = r
-        lm[p] = math.log(abs(r)) if r != 0 else -np.inf
+        lm[p] = _log_abs(r)
         ang[p] = math.atan2(r.imag, r.real)
 
 
 @njit(inline="always", **_JIT)
-def _crossing_f(t, ci, cf, x, is_phase, phi_l, rot, tau_deg, w_l, target):
-    w = math.exp(x)
+def _crossing_w(x, lin, w_l):
+    """ω of the iteration variable: x = ω/ω_l (``lin``) or x = ln ω."""
+    return x * w_l if lin else math.exp(x)
+
+
+@njit(inline="always", **_JIT)
+def _crossing_f(t, ci, cf, x, lin, is_phase, phi_l, rot, tau_deg, w_l, target):
+    w = _crossing_w(x, lin, w_l)
     r = _r_point(t, ci, cf, w)
     if is_phase:
         z = r * rot
@@ -189,15 +204,17 @@ def _crossing_f(t, ci, cf, x, is_phase, phi_l, rot, tau_deg, w_l, target):
 
 
 @njit(**_JIT)
-def refine_crossings(table, ci, cf, idx, a, b, fa, fb, is_phase, phi_l, a_l, tau_deg, w_l, target,
+def refine_crossings(table, ci, cf, idx, a, b, fa, fb, lin, is_phase, phi_l, a_l, tau_deg, w_l, target,
                      iters, xtol, ftol, w_out, gain_db, phase_deg):
-    """The Illinois iteration of ``margins._illinois`` bracket by bracket (x = ln ω), then
-    ω, 20·log10|R| and the continued phase at the root (``margins._refine_all``)."""
+    """The Illinois iteration of ``margins._illinois`` bracket by bracket (x = ω/ω_l where
+    ``lin``, else x = ln ω), then ω, 20·log10|R| and the continued phase at the root
+    (``margins._refine_all``)."""
     for r in range(idx.size):
         t = table[idx[r]]
         rot = complex(math.cos(-a_l[r]), math.sin(-a_l[r]))
         xa, xb, ya, yb = a[r], b[r], fa[r], fb[r]
         ph = is_phase[r]
+        li = lin[r]
         done = (abs(xb - xa) < xtol) or (abs(yb) <= ftol)
         for _ in range(iters):
             if done:
@@ -210,7 +227,7 @@ def refine_crossings(table, ci, cf, idx, a, b, fa, fb, is_phase, phi_l, a_l, tau
             lo, hi = min(xa, xb), max(xa, xb)
             if (c < lo) or (c > hi) or not np.isfinite(c):
                 c = 0.5 * (xa + xb)
-            yc = _crossing_f(t, ci, cf, c, ph, phi_l[r], rot, tau_deg, w_l[r], target[r])
+            yc = _crossing_f(t, ci, cf, c, li, ph, phi_l[r], rot, tau_deg, w_l[r], target[r])
             if yc * yb < 0:
                 xa, ya = xb, yb
             else:
@@ -218,7 +235,7 @@ def refine_crossings(table, ci, cf, idx, a, b, fa, fb, is_phase, phi_l, a_l, tau
             xb, yb = c, yc
             done = (abs(xb - xa) < xtol) or (abs(yb) <= ftol)
         x = xb if abs(yb) <= abs(ya) else xa
-        w = math.exp(x)
+        w = _crossing_w(x, li, w_l[r])
         rx = _r_point(t, ci, cf, w)
         w_out[r] = w
         ar = abs(rx)
@@ -371,23 +388,39 @@ def _conjugate_pairs(z, rel):
 @njit(**_JIT)
 def aberth_continuation(chi, z0, maxit, out, ok):
     """Roots of the polynomials chi (n, d + 1) (ascending, monic) row after row, each row started
-    from the roots of the previous converged row (``z0`` for the first): out (n, d), ok (n,)
-    False where the iteration did not converge or the roots could not be paired."""
+    from the roots of the previous rows (``z0`` for the first; after two converged rows in a
+    row, their linear extrapolation, which halves the first correction's size again): out
+    (n, d), ok (n,) False where the iteration did not converge or the roots could not be paired
+    (the next row then starts from the last converged roots)."""
     n, m = chi.shape
+    d = m - 1
     z = z0.copy()
+    zp = z0.copy()
+    streak = 0
     absa = np.empty(m)
+    trial = np.empty(d, np.complex128)
     for i in range(n):
         a = chi[i]
         for k in range(m):
             absa[k] = abs(a[k])
-        trial = z.copy()
+        for r in range(d):
+            trial[r] = 2.0 * z[r] - zp[r] if streak >= 2 else z[r]
         it = _aberth(a, absa, trial, maxit)
+        if it < 0 and streak >= 2:  # the extrapolation was a bad start: from the last roots
+            for r in range(d):
+                trial[r] = z[r]
+            it = _aberth(a, absa, trial, maxit)
         good = it >= 0 and _conjugate_pairs(trial, 1e-12)
         ok[i] = good
-        for r in range(m - 1):
+        for r in range(d):
             out[i, r] = trial[r]
         if good:
-            z = trial
+            for r in range(d):
+                zp[r] = z[r]
+                z[r] = trial[r]
+            streak += 1
+        else:
+            streak = 0
 
 
 @njit(**_JIT)
@@ -416,7 +449,7 @@ def grid_rows(table, ci, cf, wb, tau, max_dphase_rad, max_ddb, ln_floor, passes,
         for k in range(m):
             r = _r_point(t, ci, cf, wb[i, k])
             bR[k] = r
-            bl[k] = math.log(abs(r)) if r != 0 else -np.inf
+            bl[k] = _log_abs(r)
             ba[k] = math.atan2(r.imag, r.real)
         o = 0
         over = False
@@ -443,7 +476,7 @@ def grid_rows(table, ci, cf, wb, tau, max_dphase_rad, max_ddb, ln_floor, passes,
                     continue
                 wm = math.sqrt(wl * wr)
                 rm = _r_point(t, ci, cf, wm)
-                lmm = math.log(abs(rm)) if rm != 0 else -np.inf
+                lmm = _log_abs(rm)
                 am = math.atan2(rm.imag, rm.real)
                 nw[cnt], nR[cnt], na[cnt], nl[cnt] = wm, rm, am, lmm
                 cnt += 1
@@ -523,3 +556,36 @@ def crossing_brackets(phase, lnmag, fill, ip, kp, target, ig, kg):
                 cg += 1
             ml, pl = mr, pr
     return cp, cg
+
+
+@njit(**_JIT)
+def poly_mul_rows(a, b, out):
+    """out[i] = a[i]·b[i] (polynomials in ascending coefficients, rows broadcast when a or b has
+    one row): out (n, da + db − 1), zeroed here."""
+    n = out.shape[0]
+    da, db = a.shape[1], b.shape[1]
+    for i in range(n):
+        ai = a[0] if a.shape[0] == 1 else a[i]
+        bi = b[0] if b.shape[0] == 1 else b[i]
+        for k in range(out.shape[1]):
+            out[i, k] = 0.0
+        for p in range(da):
+            for q in range(db):
+                out[i, p + q] += ai[p] * bi[q]
+
+
+@njit(**_JIT)
+def band_argmax(omega, lnmag, centre, band, k_out):
+    """k_out[i, j] = the grid index of the largest ln|L| of row i inside
+    centre[i, j]·[1 − band, 1 + band] (the first index of the row when the band holds no point,
+    like numpy's argmax of an all −inf row)."""
+    n, m = omega.shape
+    for i in range(n):
+        for j in range(centre.shape[1]):
+            lo, hi = centre[i, j] * (1.0 - band), centre[i, j] * (1.0 + band)
+            best, kb = -np.inf, 0
+            for k in range(m):
+                w = omega[i, k]
+                if w >= lo and w <= hi and lnmag[i, k] > best:
+                    best, kb = lnmag[i, k], k
+            k_out[i, j] = kb

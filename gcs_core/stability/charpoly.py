@@ -41,14 +41,11 @@ MAX_ITER = 60
 
 def _pmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Product of polynomials in ascending coefficients, batched: (n, da) × (n, db) → (n, da + db − 1)
-    (either may also be a constant (d,) polynomial)."""
-    a, b = np.atleast_2d(a), np.atleast_2d(b)
-    if a.shape[1] < b.shape[1]:
-        a, b = b, a
-    n = max(a.shape[0], b.shape[0])
-    out = np.zeros((n, a.shape[1] + b.shape[1] - 1))
-    for k in range(b.shape[1]):
-        out[:, k:k + a.shape[1]] += a * b[:, k:k + 1]
+    (either may also be a constant (d,) polynomial); ``_kernels.poly_mul_rows``."""
+    a = np.ascontiguousarray(np.atleast_2d(np.asarray(a, float)))
+    b = np.ascontiguousarray(np.atleast_2d(np.asarray(b, float)))
+    out = np.empty((max(a.shape[0], b.shape[0]), a.shape[1] + b.shape[1] - 1))
+    _kernels.poly_mul_rows(a, b, out)
     return out
 
 

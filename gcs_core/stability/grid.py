@@ -7,7 +7,8 @@ Each instant gets
    ``per_decade`` points a decade;
 2. a dense cluster around every bending frequency ωᵢ(t) and the notch frequency, spaced
    like ζ·sinh(u): about 0.3·ζ·ω apart at the centre, reaching ±30 % of ω, so that a mode
-   with ζ down to 0.002 has ~7 points inside its half-power band;
+   with ζ down to 0.002 has ~7 points inside its half-power band (a notch that sits on a mode
+   whose cluster is at least as dense, as a tracking notch does, shares that cluster);
 3. adaptive passes: wherever the phase of L moves by more than ``max_dphase_deg`` or the
    gain by more than ``max_ddb`` between two neighbours (and the gain is above −80 dB), the
    geometric midpoint is inserted.  Rows are padded with copies of ``w_hi`` (zero-length
@@ -96,6 +97,17 @@ def _cluster_offsets(zeta, m):
     return z * np.sinh(u * np.arcsinh(CLUSTER_SPAN / z))
 
 
+def _notch_on_a_mode(model: LoopModel, zeta_notch) -> bool:
+    """True when, at every instant, the notch sits on a bending mode (within a tenth of that
+    mode's cluster spacing at the centre) whose cluster is at least as dense there (mode ζ ≤ the
+    notch's smaller ζ): the notch then needs no cluster of its own (a tracking notch)."""
+    if not model.n_modes:
+        return False
+    wb, zb = model.bend_omega, np.maximum(model.bend_zeta, 1e-4)
+    near = np.abs(model.notch_omega[:, None] / wb - 1.0) <= 0.1 * zb
+    return bool(np.all(np.any(near & (zb <= np.asarray(zeta_notch)[:, None]), axis=1)))
+
+
 def base_grid(model: LoopModel, per_decade: int = 30, cluster_points: int = 41,
               frequency_range: tuple[float, float] | None = None) -> np.ndarray:
     """The non-adaptive grid (n, n_w) [rad/s]: log base grid plus the mode/notch clusters."""
@@ -114,7 +126,8 @@ def base_grid(model: LoopModel, per_decade: int = 30, cluster_points: int = 41,
         rows.append((model.bend_omega[:, :, None] * (1.0 + off)).reshape(n, -1))
     if model.has_notch:
         z = np.minimum(model.notch_zeta_zero, model.notch_zeta_pole)
-        rows.append(model.notch_omega[:, None] * (1.0 + _cluster_offsets(z, cluster_points)))
+        if not _notch_on_a_mode(model, z):
+            rows.append(model.notch_omega[:, None] * (1.0 + _cluster_offsets(z, cluster_points)))
     w = np.concatenate(rows, axis=1)
     w = np.clip(w, w_lo[:, None], w_hi[:, None])
     return np.sort(w, axis=1)

@@ -129,18 +129,27 @@ def _refine_all(ev: LoopEvaluator, omega, phase, a, lnmag, i, k, target, is_phas
     Bracket r is the grid interval (i, k)…(i, k + 1).  Phase rows solve φ(x) − target = 0 with
     φ continued from the left end: φ_l + wrap(arg R(x) − arg R_l) − τ(ω − ω_l) (exact as long
     as arg R moves < 180° inside the interval; the delay part is exact); gain rows solve
-    ln|R(x)| = ln|L(x)| = 0.  x = ln ω.  Returns ω, gain [dB], unwrapped phase [deg] at the roots."""
+    ln|R(x)| = ln|L(x)| = 0.  The variable is x = ln ω, except on the phase brackets where the
+    delay moves the phase more than R does: there φ is almost linear in ω and x = ω/ω_l
+    converges in fewer steps.  Returns ω, gain [dB], unwrapped phase [deg] at the roots."""
     if i.size == 0:
         return np.zeros(0), np.zeros(0), np.zeros(0)
     tau_deg = np.rad2deg(ev.tau)
-    w_l, phi_l = omega[i, k], phase[i, k]
+    w_l, w_r, phi_l = omega[i, k], omega[i, k + 1], phase[i, k]
     rot = np.exp(-1j * a[i, k])
+    d_arg = np.abs(np.angle(np.exp(1j * (a[i, k + 1] - a[i, k]))))
+    lin = is_phase & (ev.tau * (w_r - w_l) > d_arg)
+    xa = np.where(lin, 1.0, np.log(w_l))
+    xb = np.where(lin, w_r / w_l, np.log(w_r))
+
+    def to_w(x):
+        return np.where(lin, x * w_l, np.exp(np.where(lin, 0.0, x)))
 
     def phase_of(w, Rx):
         return phi_l + np.angle(Rx * rot, deg=True) - tau_deg * (w - w_l)
 
     def f(x):
-        w = np.exp(x)
+        w = to_w(x)
         Rx = ev.R(w, i)
         with np.errstate(divide="ignore"):
             return np.where(is_phase, phase_of(w, Rx) - target, np.log(np.abs(Rx)))
@@ -149,7 +158,7 @@ def _refine_all(ev: LoopEvaluator, omega, phase, a, lnmag, i, k, target, is_phas
     fb = np.where(is_phase, phase[i, k + 1] - target, lnmag[i, k + 1])
     if ev.jit:  # the same iteration bracket by bracket, in the numba kernel
         out = np.empty((3, i.size))
-        pre = (np.ascontiguousarray(i, np.int64), np.log(w_l), np.log(omega[i, k + 1]), fa, fb,
+        pre = (np.ascontiguousarray(i, np.int64), xa, xb, fa, fb, np.ascontiguousarray(lin, np.bool_),
                np.ascontiguousarray(is_phase, np.bool_), np.ascontiguousarray(phi_l, float),
                np.ascontiguousarray(a[i, k], float))
         post = (np.ascontiguousarray(w_l, float), np.ascontiguousarray(target, float))
@@ -157,8 +166,7 @@ def _refine_all(ev: LoopEvaluator, omega, phase, a, lnmag, i, k, target, is_phas
             ev.table, ev.ci, ev.cf, *(x[lo:hi] for x in pre), float(tau_deg), *(x[lo:hi] for x in post),
             int(iters), 1e-13, 1e-12, out[0, lo:hi], out[1, lo:hi], out[2, lo:hi]))
         return out[0], out[1], out[2]
-    x = _illinois(f, np.log(w_l), np.log(omega[i, k + 1]), fa, fb, iters)
-    w = np.exp(x)
+    w = to_w(_illinois(f, xa, xb, fa, fb, iters))
     Rx = ev.R(w, i)
     return w, 20.0 * np.log10(np.abs(Rx)), phase_of(w, Rx)
 
@@ -316,12 +324,18 @@ def flex_peaks(ev: LoopEvaluator, omega: np.ndarray, lnmag: np.ndarray, gc: Cros
         return peak, peak_w, pm
     nw = omega.shape[1]
     rows = np.arange(n)
-    ks = []
-    for j in range(N):
-        wj = model.bend_omega[:, j:j + 1]
-        band = (omega >= wj * (1 - FLEX_BAND)) & (omega <= wj * (1 + FLEX_BAND))
-        ks.append(np.argmax(np.where(band, lnmag, -np.inf), axis=1))
-    k = np.concatenate(ks)
+    if ev.jit:
+        kk = np.empty((n, N), np.int64)
+        _kernels.band_argmax(np.ascontiguousarray(omega), np.ascontiguousarray(lnmag),
+                             np.ascontiguousarray(model.bend_omega, float), FLEX_BAND, kk)
+        k = kk.T.ravel()
+    else:
+        ks = []
+        for j in range(N):
+            wj = model.bend_omega[:, j:j + 1]
+            band = (omega >= wj * (1 - FLEX_BAND)) & (omega <= wj * (1 + FLEX_BAND))
+            ks.append(np.argmax(np.where(band, lnmag, -np.inf), axis=1))
+        k = np.concatenate(ks)
     inst = np.tile(rows, N)
     x0 = omega[inst, np.maximum(k - 1, 0)]
     x1 = omega[inst, k]
