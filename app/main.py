@@ -23,5 +23,8 @@ if pn.state.notifications is not None:
     pn.state.notifications.position = "top-right"
 
 from app.layout import build_app  # noqa: E402
+from gcs_core.warmup import warm_up_in_background  # noqa: E402
+
+warm_up_in_background()  # once per server process: the numba kernels, before a user needs them
 
 build_app(doc=pn.state.curdoc).servable(title="GCS Studio")

@@ -43,6 +43,7 @@ class LoopModel:
     Per-instant arrays have shape (n,); bending arrays (n, N).  ``plant`` is ``"detailed"``
     (Eq. 1, states θ, θ̇, α) or ``"simplified"`` (Eq. 2, states θ, θ̇).  ``U`` is the
     velocity used in Eq. 1, already clamped to ``min_velocity`` (see ``docs/loop-model.md``).
+    KI is 0 wherever ``integrator_on`` is False (``build_loop_model`` makes it so).
     """
 
     t_s: np.ndarray
@@ -157,8 +158,8 @@ def build_loop_model(project: Project, coefficients: CoefficientTable, KP, KI, K
     return LoopModel(
         t_s=t, plant=plant_used, M_alpha=c["M_alpha"], M_beta=c["M_beta"], M_q=M_q,
         Z_alpha=Z_alpha, Z_beta=Z_beta, U=U, g=G0,
-        KP=np.asarray(KP, float), KI=np.asarray(KI, float), KD=np.asarray(KD, float),
-        integrator_on=np.asarray(integrator_on, bool),
+        KP=np.asarray(KP, float), KI=np.where(integrator_on, np.asarray(KI, float), 0.0),
+        KD=np.asarray(KD, float), integrator_on=np.asarray(integrator_on, bool),
         bend_omega=bw, bend_zeta=bz, bend_gain=bg, bend_slope_gyro=bsg, bend_slope_att=bsa,
         notch_omega=nw, notch_zeta_zero=nzz, notch_zeta_pole=nzp,
         actuator=project.actuator, rate_gyro=project.rate_gyro, pade_order=an.pade_order,

@@ -73,7 +73,7 @@ def _bend(t, c, w, w2):
     return complex(t[c] - w2, t[c + 1] * w)
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _r_point(t, ci, cf, w):
     """R(jω) of the row ``t`` of the coefficient table (see LoopEvaluator._R); ``ci``, ``cf``
     tuples (no per-call reference counting)."""
@@ -162,28 +162,6 @@ def eval_rows(table, ci, cf, w, out):
         t = table[i]
         for k in range(w.shape[1]):
             out[i, k] = _r_point(t, ci, cf, w[i, k])
-
-
-@njit(**_JIT)
-def eval_rows_logabs_angle(table, ci, cf, w, out, lm, ang):
-    """eval_rows plus ln|R| and arg R [rad]."""
-    for i in range(w.shape[0]):
-        t = table[i]
-        for k in range(w.shape[1]):
-            r = _r_point(t, ci, cf, w[i, k])
-            out[i, k] = r
-            lm[i, k] = _log_abs(r)
-            ang[i, k] = math.atan2(r.imag, r.real)
-
-
-@njit(**_JIT)
-def eval_points_logabs_angle(table, ci, cf, w, idx, out, lm, ang):
-    """eval_points plus ln|R| and arg R [rad]."""
-    for p in range(w.size):
-        r = _r_point(table[idx[p]], ci, cf, w[p])
-        out[p] = r
-        lm[p] = _log_abs(r)
-        ang[p] = math.atan2(r.imag, r.real)
 
 
 @njit(inline="always", **_JIT)

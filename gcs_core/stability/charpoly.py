@@ -66,9 +66,8 @@ def loop_polynomials(model: LoopModel) -> tuple[np.ndarray, np.ndarray]:
     """(num, den): ascending real coefficients (n, deg + 1) of the delay-free part R(s) of L,
     den monic and of the state-space order without the Padé states."""
     m, n = model, model.n
-    on = np.asarray(m.integrator_on, bool)
     KP = np.asarray(m.KP, float)
-    KI = np.where(on, np.asarray(m.KI, float), 0.0)
+    KI = np.asarray(m.KI, float)  # 0 where the integrator is off (LoopModel)
     KD = np.asarray(m.KD, float)
     Ma, Mb, Mq = (np.broadcast_to(np.asarray(x, float), (n,)) for x in (m.M_alpha, m.M_beta, m.M_q))
     if m.plant == "detailed":

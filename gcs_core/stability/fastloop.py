@@ -127,23 +127,9 @@ class LoopEvaluator:
 
     def R_logabs_angle(self, w, idx=None):
         """(R, ln|R|, arg R [rad]) at ω = ``w`` [rad/s] (see :meth:`R`)."""
-        if not self.jit:
-            R = self.R_numpy(w, idx)
-            with np.errstate(divide="ignore"):
-                return R, np.log(np.abs(R)), np.angle(R)
-        w = np.asarray(w, float)
-        if idx is None:
-            w = np.ascontiguousarray(np.broadcast_to(w, (self.model.n, w.shape[-1])) if w.ndim == 1 else w)
-            out, lm, ang = np.empty(w.shape, complex), np.empty(w.shape), np.empty(w.shape)
-            t, ci, cf = self.table, self.ci, self.cf
-            K.split(w.shape[0], lambda a, b: K.eval_rows_logabs_angle(t[a:b], ci, cf, w[a:b], out[a:b],
-                                                                      lm[a:b], ang[a:b]))
-            return out, lm, ang
-        wf = np.ascontiguousarray(w).ravel()
-        idx = np.ascontiguousarray(np.broadcast_to(np.asarray(idx, np.int64), w.shape)).ravel()
-        out, lm, ang = np.empty(wf.size, complex), np.empty(wf.size), np.empty(wf.size)
-        K.eval_points_logabs_angle(self.table, self.ci, self.cf, wf, idx, out, lm, ang)
-        return out.reshape(w.shape), lm.reshape(w.shape), ang.reshape(w.shape)
+        R = self.R(w, idx)
+        with np.errstate(divide="ignore"):
+            return R, np.log(np.abs(R)), np.angle(R)
 
     def R_numpy(self, w, idx=None) -> np.ndarray:
         """The numpy path of :meth:`R`.

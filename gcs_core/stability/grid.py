@@ -32,6 +32,9 @@ __all__ = ["FrequencyGrid", "base_grid", "adaptive_grid", "feature_band", "unwra
 
 #: Half-width of the dense cluster around each bending mode and notch, relative to ω.
 CLUSTER_SPAN = 0.3
+#: Room for new (bisection) points per base point in a row of the fused grid kernel; a row
+#: that needs more is computed again with four times the room.
+ROW_ROOM = 1.0
 
 
 @dataclass(frozen=True)
@@ -239,13 +242,13 @@ def adaptive_grid(model: LoopModel, *, per_decade: int = 10, cluster_points: int
 def _adaptive_grid_jit(ev, w, max_dphase_deg, max_ddb, passes) -> FrequencyGrid:
     """:func:`adaptive_grid` in the fused numba kernel ``_kernels.grid_rows`` (evaluation,
     bisection, in-place sorted insertion and unwrapping, row by row, rows split over two
-    threads).  The output rows have room for ``extra`` new points each; rows that need more
-    are computed again with four times the room."""
+    threads).  The output rows have room for ``ROW_ROOM`` new points per base point; rows that
+    need more are computed again with four times the room."""
     n, m = w.shape
     w = np.ascontiguousarray(w)
     opts = (float(ev.tau), float(np.deg2rad(max_dphase_deg)), float(max_ddb), float(_LN_MINUS_80DB),
             int(passes))
-    extra = max(128, m)
+    extra = max(1, int(np.ceil(ROW_ROOM * m)))
     rows = np.arange(n)
     out = None
     while rows.size:

@@ -1,7 +1,8 @@
 """Closed-loop poles and loop zeros, stacked over instants (``docs/stability.md`` § poles).
 
 * Poles: ``np.linalg.eigvals`` on the stacked closed-loop matrices A − kB(I + kD)⁻¹C
-  (u = −k·y, Padé delay).  Where the integrator is off, the decoupled placeholder at
+  (u = −k·y, Padé delay).  ``analyze`` finds the same poles faster as the roots of the
+  characteristic polynomials (``charpoly.py``) and falls back to this path.  Where the integrator is off, the decoupled placeholder at
   s = −INTEGRATOR_OFF_POLE is marked ``hidden`` and left out of every figure.
 * Zeros of L: the finite eigenvalues of the pencil ([[A, B], [C, D]], diag(I, 0)),
   computed for all instants at once by a shift-invert transformation

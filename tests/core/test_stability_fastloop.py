@@ -50,7 +50,7 @@ def _model(case):
 
 @pytest.mark.parametrize("case", CASES)
 def test_numba_kernels_match_the_numpy_path(case):
-    """The numba kernels (evaluator, ln|R| and arg R, crossing refinement, flex peaks) against
+    """The numba kernels (evaluator, fused grid with ln|R| and arg R, crossing refinement, flex peaks) against
     the numpy path of the same formulas (``jit=False``), to 1e-12 relative."""
     from gcs_core.stability.grid import adaptive_grid
     from gcs_core.stability.margins import flex_peaks, grid_crossings
@@ -63,12 +63,12 @@ def test_numba_kernels_match_the_numpy_path(case):
     assert fast.R(w[None, :]) == pytest.approx(r_ref, rel=1e-12)
     pts = np.zeros(w.size, int)
     assert fast.R(w, pts) == pytest.approx(r_ref[0], rel=1e-12)
-    R, lm, ang = fast.R_logabs_angle(w, pts)
-    assert lm == pytest.approx(np.log(np.abs(r_ref[0])), rel=1e-12, abs=1e-12)
-    assert np.abs(wrap := np.angle(np.exp(1j * (ang - np.angle(r_ref[0]))))).max() <= 1e-12, wrap
     g_fast, g_ref = adaptive_grid(m, evaluator=fast), adaptive_grid(m, evaluator=ref)
     assert g_fast.omega.shape == g_ref.omega.shape
     np.testing.assert_allclose(g_fast.omega, g_ref.omega, rtol=1e-12)
+    np.testing.assert_allclose(g_fast.R, g_ref.R, rtol=1e-12)
+    np.testing.assert_allclose(g_fast.lnmag, g_ref.lnmag, rtol=1e-12, atol=1e-12)  # ½·ln(re² + im²)
+    assert np.abs(wrap := np.angle(np.exp(1j * (g_fast.arg_R - g_ref.arg_R)))).max() <= 1e-12, wrap
     np.testing.assert_allclose(g_fast.phase_deg, g_ref.phase_deg, rtol=1e-12, atol=1e-9)
     c_fast = grid_crossings(fast, g_ref.omega, g_ref.phase_deg, g_ref.arg_R, g_ref.lnmag)
     c_ref = grid_crossings(ref, g_ref.omega, g_ref.phase_deg, g_ref.arg_R, g_ref.lnmag)

@@ -8,7 +8,7 @@ from gcs_core.model import loop_model_from_design, open_loop_response, open_loop
 from gcs_core.pipeline import design
 from gcs_core.project import Requirements, load_project
 from gcs_core.stability import analyze_model
-from gcs_core.stability.grid import adaptive_grid
+from gcs_core.stability.grid import adaptive_grid, base_grid
 
 from stability_helpers import make_model
 
@@ -132,3 +132,41 @@ def test_outputs_have_no_silent_nan(synthetic_project):
             assert not df[col].isna().any(), col
     nich = st.nichols()
     assert np.all(np.isfinite(nich.phase_deg)) and np.all(np.isfinite(nich.gain_db))
+
+
+def test_rows_that_overflow_their_room_are_recomputed(synthetic_project, monkeypatch):
+    """The fused grid kernel with almost no room per row (every refined row overflows and is
+    computed again, wider) gives the same grid as the numpy path and as the default room."""
+    import gcs_core.stability.grid as grid
+    from gcs_core.stability.fastloop import LoopEvaluator
+
+    m = loop_model_from_design(design(load_project(synthetic_project(n_modes=2))))
+    ref = adaptive_grid(m)
+    numpy_path = adaptive_grid(m, evaluator=LoopEvaluator(m, jit=False))
+    monkeypatch.setattr(grid, "ROW_ROOM", 1e-3)
+    tight = adaptive_grid(m)
+    for f in ("omega", "R", "phase_deg", "lnmag", "arg_R"):
+        np.testing.assert_array_equal(getattr(tight, f), getattr(ref, f), err_msg=f)
+    np.testing.assert_allclose(tight.omega, numpy_path.omega, rtol=1e-12)
+    np.testing.assert_allclose(tight.phase_deg, numpy_path.phase_deg, rtol=1e-12, atol=1e-9)
+    assert ref.omega.shape[1] > base_grid(m, 10, 21).shape[1] + 4  # the bisection did add points
+
+
+@pytest.mark.parametrize("notch, zeta_mode, shared", [
+    ((25.0, 0.01, 0.5), 0.005, True),     # tracking notch on a denser mode: one cluster
+    ((25.0, 0.002, 0.5), 0.005, False),   # a notch sharper than the mode keeps its own
+    ((26.0, 0.01, 0.5), 0.005, False),    # off the mode: its own cluster
+])
+def test_notch_on_a_mode_shares_the_mode_cluster(notch, zeta_mode, shared):
+    m = make_model(2.5, -4.5, 2.0, 0.7, 1.1, actuator=(40, 0.7, 0.02), gyro=(100, 0.5),
+                   modes=[(25.0, zeta_mode, 3.0, -0.05, 0.01)], notch=notch)
+    w = base_grid(m, 10, 21)
+    alone = base_grid(type(m)(**{**m.__dict__, "notch_omega": None, "notch_zeta_zero": None,
+                                 "notch_zeta_pole": None}), 10, 21)
+    assert (w.shape[1] == alone.shape[1]) == shared
+    # either way the notch dip and the mode peak are resolved: margins as on a 20x denser grid
+    st = analyze_model(m)
+    fine = analyze_model(m, grid_options={"per_decade": 200, "cluster_points": 201})
+    assert st.gm_high_db == pytest.approx(fine.gm_high_db, abs=1e-9)
+    assert st.pm_deg == pytest.approx(fine.pm_deg, abs=1e-9)
+    assert st.bend_peak_db == pytest.approx(fine.bend_peak_db, abs=1e-3)

@@ -74,7 +74,13 @@ def _status(url: str) -> int | None:
 
 @pytest.fixture(scope="session")
 def app_server(tmp_path_factory):
-    """Serve the app with `panel serve app` on a free localhost port; yield the base URL."""
+    """Serve the app with `panel serve app` on a free localhost port; yield the base URL.
+
+    The numba kernels are compiled here first (they land in numba's on-disk cache), so that on a
+    fresh clone the server's own warm-up loads them instead of compiling them while a test waits."""
+    from gcs_core.warmup import warm_up
+
+    warm_up()
     port = _free_port()
     base_url = f"http://127.0.0.1:{port}"
     log_path = tmp_path_factory.mktemp("app_server") / "panel-serve.log"
