@@ -364,12 +364,24 @@ def _conjugate_pairs(z, rel):
 
 
 @njit(**_JIT)
+def _sums_to_trace(a, z):
+    """Σ z = −a[d−1] (monic): a root found twice and another missed shows here."""
+    d = z.size
+    s = complex(0.0, 0.0)
+    scale = 0.0
+    for r in range(d):
+        s += z[r]
+        scale += abs(z[r])
+    return abs(s + a[d - 1]) <= 1e-9 * max(scale, 1.0)
+
+
+@njit(**_JIT)
 def aberth_continuation(chi, z0, maxit, out, ok):
     """Roots of the polynomials chi (n, d + 1) (ascending, monic) row after row, each row started
     from the roots of the previous rows (``z0`` for the first; after two converged rows in a
     row, their linear extrapolation, which halves the first correction's size again): out
-    (n, d), ok (n,) False where the iteration did not converge or the roots could not be paired
-    (the next row then starts from the last converged roots)."""
+    (n, d), ok (n,) False where the iteration did not converge, the roots could not be paired
+    or do not sum to the trace (the next row then starts from the last converged roots)."""
     n, m = chi.shape
     d = m - 1
     z = z0.copy()
@@ -388,7 +400,7 @@ def aberth_continuation(chi, z0, maxit, out, ok):
             for r in range(d):
                 trial[r] = z[r]
             it = _aberth(a, absa, trial, maxit)
-        good = it >= 0 and _conjugate_pairs(trial, 1e-12)
+        good = it >= 0 and _conjugate_pairs(trial, 1e-12) and _sums_to_trace(a, trial)
         ok[i] = good
         for r in range(d):
             out[i, r] = trial[r]

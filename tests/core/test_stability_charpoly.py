@@ -125,3 +125,17 @@ def test_aberth_finds_known_roots(roots):
     _kernels.aberth_continuation(chi, z0.astype(complex), 60, out, ok)
     assert ok[0]
     _same_set(out[0], roots, 1e-11)
+
+
+def test_a_root_found_twice_is_refused():
+    """Starting values with two copies of one root: whatever the iteration makes of them, an
+    accepted result is the true root set (the trace check refuses a double and a miss)."""
+    roots = np.array([-1.0, -2.0, -3.0 + 4j, -3.0 - 4j], complex)
+    chi = np.poly(roots).real[::-1].copy()[None, :]
+    out = np.empty((1, 4), complex)
+    ok = np.zeros(1, bool)
+    _kernels.aberth_continuation(chi, np.array([-1.0, -1.0, -3.0 + 4j, -3.0 - 4j], complex), 60, out, ok)
+    if ok[0]:
+        _same_set(out[0], roots, 1e-11)
+    assert not _kernels._sums_to_trace(chi[0], np.array([-1.0, -1.0, -3.0 + 4j, -3.0 - 4j], complex))
+    assert _kernels._sums_to_trace(chi[0], roots)
