@@ -1,6 +1,6 @@
 """Closed-loop characteristic polynomials and their roots (``stability/charpoly.py``) against the
-eigenvalues of the state-space closed loop (LAPACK), which share no code with them, and the
-root finder against polynomials with known roots."""
+eigenvalues of the state-space closed loop (LAPACK in double precision, mpmath in 40 digits),
+which share no code with them, and the root finder against polynomials with known roots."""
 
 import numpy as np
 import pytest
@@ -139,3 +139,41 @@ def test_a_root_found_twice_is_refused():
         _same_set(out[0], roots, 1e-11)
     assert not _kernels._sums_to_trace(chi[0], np.array([-1.0, -1.0, -3.0 + 4j, -3.0 - 4j], complex))
     assert _kernels._sums_to_trace(chi[0], roots)
+
+
+def _mp_eigvals(A, dps=40):
+    """Eigenvalues of A in 40-digit arithmetic (mpmath), the reference both double-precision
+    paths are measured against."""
+    import mpmath
+
+    with mpmath.workdps(dps):
+        E = mpmath.eig(mpmath.matrix(A.tolist()), left=False, right=False)
+    return np.array([complex(x) for x in E])
+
+
+def _max_rel_err(a, ref):
+    b, err = list(ref), 0.0
+    for x in a:
+        d = np.abs(np.array(b) - x)
+        j = int(np.argmin(d))
+        err = max(err, d[j] / max(abs(x), 1.0))
+        b.pop(j)
+    return err
+
+
+@pytest.mark.parametrize("name, instants", [
+    ("three-modes-pade6", (0, 20, 39)),
+    # a long delay as a Padé of order 7 in controllable canonical form: badly scaled matrices,
+    # where LAPACK's eigenvalues of the state space lose digits and the roots of χ do not
+    ("long-delay-pade7", (0, 16, 29)),
+])
+def test_roots_against_40_digit_eigenvalues(name, instants):
+    cases = {**CASES, "long-delay-pade7": dict(
+        Ma=1.5, Mb=-3.0, KP=2.0 * (0.5 + S[:30]), KI=0.6, KD=0.9 * (0.5 + S[:30]), plant="detailed", Mq=0.19,
+        Za=1.9, Zb=0.06, U=445.0 * (1 + S[:30]), actuator=(27.3, 0.75, 0.0434), gyro=(190.8, 0.53), pade_order=7)}
+    m = make_model(**cases[name])
+    poles, _ = closed_loop_poles_poly(m)
+    A = scaled_closed_loop(open_loop_statespace(m))
+    for i in instants:
+        ref = _mp_eigvals(A[i])
+        assert _max_rel_err(poles[i], ref) <= 1e-11, (name, i)
