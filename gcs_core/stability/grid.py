@@ -209,6 +209,8 @@ def adaptive_grid(model: LoopModel, *, per_decade: int = 10, cluster_points: int
 
     Only the flagged intervals are bisected and only their halves are checked again, so the
     cost is the base grid plus a few points per fast region."""
+    if not 0 <= int(passes) <= 20:
+        raise ValueError(f"adaptive_grid: passes = {passes} is outside 0…20 (each level halves the intervals)")
     ev = evaluator or LoopEvaluator(model)
     tau = ev.tau
     w = base_grid(model, per_decade, cluster_points, frequency_range)
