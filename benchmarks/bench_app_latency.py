@@ -17,6 +17,7 @@ Targets (issue 5): server compute < 250 ms, browser release → new gain plot < 
 from __future__ import annotations
 
 import argparse
+import os
 import asyncio
 import re
 import socket
@@ -67,7 +68,9 @@ def free_port() -> int:
 def start_server(port: int):
     cmd = [sys.executable, "-m", "panel", "serve", "app", "--address", "127.0.0.1", "--port", str(port),
            f"--allow-websocket-origin=127.0.0.1:{port}"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log_path = os.environ.get("GCS_BENCH_SERVER_LOG")  # where the server's output goes (default: dropped)
+    out = open(log_path, "wb") if log_path else subprocess.DEVNULL
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         try:
@@ -187,7 +190,7 @@ async def one_drag(page, dx: float, kp_cache: dict, timeout_s: float = 20.0):
 
 async def wait_idle(page, timeout_s=180.0):
     """Until the status line is the same twice, 0.3 s apart, and not busy; returns the R it reports."""
-    deadline, last = time.monotonic() + timeout_s, None
+    deadline, last, txt = time.monotonic() + timeout_s, None, ""
     while time.monotonic() < deadline:
         txt = await status(page)
         m = STATUS_RE.search(txt)
@@ -195,7 +198,7 @@ async def wait_idle(page, timeout_s=180.0):
             return float(m.group(6))
         last = m.group(0) if m else None
         await asyncio.sleep(0.3)
-    raise TimeoutError("the session did not become idle")
+    raise TimeoutError(f"the session did not become idle within {timeout_s:g} s; its status reads {txt!r}")
 
 
 async def shows_own_design(page, kp_cache, timeout_s: float = 90.0) -> bool:
