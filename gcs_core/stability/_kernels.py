@@ -3,8 +3,10 @@
 The same formulas as the numpy path of :class:`~gcs_core.stability.fastloop.LoopEvaluator`
 (``LoopEvaluator._R``), the Illinois refinement of ``margins._illinois`` and the parabolic peak
 search of ``margins.flex_peaks``, written point by point (float64 / complex128), compiled with
-``numba.njit(cache=True, nogil=True)`` so that they run while another thread computes the
-closed-loop eigenvalues.  The tests check them against the numpy path to 1e-12 (relative).
+``numba.njit(cache=True, nogil=True)`` so that they run while another thread finds the
+closed-loop poles; the fused adaptive grid (``grid_rows``), the crossing brackets, and the
+batched polynomial products and Aberth root finder of ``charpoly.py``.  The tests check them
+against the numpy path to 1e-12 (relative), the roots against LAPACK and 40-digit eigenvalues.
 
 Two cores: :func:`split` runs a kernel on the first half of its instants / brackets in the
 calling thread and on the second half in a worker thread of :func:`pool` (the kernels release
@@ -47,7 +49,7 @@ def n_cpus() -> int:
 
 def pool() -> ThreadPoolExecutor:
     """The two worker threads of the stability analysis (created on first use): the split
-    kernels' second halves and the closed-loop eigenvalues."""
+    kernels' second halves and the closed-loop poles."""
     if not _POOL:
         _POOL.append(ThreadPoolExecutor(max_workers=2, thread_name_prefix="gcs-stability"))
     return _POOL[0]
