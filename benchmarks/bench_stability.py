@@ -46,6 +46,12 @@ def _project(arg):
     return load_project(p), "synthetic (tests/synthetic.py, notch, 1 mode)"
 
 
+#: repeats of the ~10 ms vectorised analysis (its best is the estimate of the undisturbed cost, as
+#: with timeit; on a shared VM one repeat in several is slowed by the neighbours); the ~0.7 s
+#: naive loop averages such noise over its 296 instants and is repeated 3 times
+FAST_REPEAT = 15
+
+
 def best_of(f, repeat=5):
     times = []
     for _ in range(repeat):
@@ -135,12 +141,12 @@ def run(project, name):
     t0 = time.perf_counter()
     hot()  # warm up: the numba kernels compile (or load from the on-disk cache) on the first call
     cold = time.perf_counter() - t0
-    fast, fast_med = best_of(hot, repeat=7)
+    fast, fast_med = best_of(hot, repeat=FAST_REPEAT)
     from gcs_core.stability import _kernels
 
     _kernels.SPLIT = False  # the same with every kernel in the calling thread (poles still overlapped)
     try:
-        one, one_med = best_of(hot, repeat=7)
+        one, one_med = best_of(hot, repeat=FAST_REPEAT)
     finally:
         _kernels.SPLIT = True
     c0 = time.process_time()
