@@ -71,20 +71,19 @@ def series(first: StackedSS, second: StackedSS) -> StackedSS:
     return StackedSS(A, B, C, D, first.states + second.states, first.inputs, second.outputs)
 
 
-@lru_cache(maxsize=32)
-def _pade_tf(delay: float, order: int):
-    import control
-
-    num, den = control.pade(delay, order)
-    num, den = np.asarray(num, float), np.asarray(den, float)
-    num.flags.writeable = den.flags.writeable = False
-    return num, den
-
-
 def pade_coefficients(delay: float, order: int) -> tuple[np.ndarray, np.ndarray]:
     """(num, den) of the Padé approximant of e^(−sτ), τ = ``delay`` [s], descending powers of s
     (``control.pade``; read-only arrays, cached)."""
-    return _pade_tf(float(delay), int(order))
+    return _pade_cached(float(delay), int(order))
+
+
+@lru_cache(maxsize=32)
+def _pade_cached(delay: float, order: int):
+    import control
+
+    num, den = (np.asarray(x, float) for x in control.pade(delay, order))
+    num.flags.writeable = den.flags.writeable = False
+    return num, den
 
 
 def pade_statespace(n: int, delay: float, order: int) -> StackedSS:

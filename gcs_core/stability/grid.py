@@ -28,7 +28,7 @@ from ..model import LoopModel
 from . import _kernels
 from .fastloop import LoopEvaluator
 
-__all__ = ["FrequencyGrid", "base_grid", "adaptive_grid", "feature_band", "unwrap_phase_deg"]
+__all__ = ["FrequencyGrid", "base_grid", "adaptive_grid", "feature_band", "unwrap_phase_deg", "wrap_rad"]
 
 #: Half-width of the dense cluster around each bending mode and notch, relative to ω.
 CLUSTER_SPAN = 0.3
@@ -136,14 +136,15 @@ def base_grid(model: LoopModel, per_decade: int = 30, cluster_points: int = 41,
     return np.sort(w, axis=1)
 
 
-def _wrap_rad(x):
+def wrap_rad(x):
+    """Angles [rad] wrapped to [−π, π] (the grid's steps of arg R and the refinement's)."""
     return x - 2.0 * np.pi * np.round(x / (2.0 * np.pi))
 
 
 def _step_flags(wl, wr, al, ar, ll, lr, tau, max_dphase_deg, max_ddb):
     """Intervals to bisect: the phase of L moves by more than ``max_dphase_deg`` or its gain by
     more than ``max_ddb`` (where |L| > −80 dB); ``a`` = arg R [rad], ``l`` = ln|R|."""
-    dphi = np.abs(_wrap_rad(ar - al) - tau * (wr - wl))
+    dphi = np.abs(wrap_rad(ar - al) - tau * (wr - wl))
     ddb = np.abs(lr - ll) * (20.0 / np.log(10.0))
     with np.errstate(invalid="ignore"):
         return (((dphi > np.deg2rad(max_dphase_deg)) | (ddb > max_ddb))
@@ -193,8 +194,8 @@ def _merge_points(w, R, a, lm, ii, wn, Rn, an, lmn):
 def unwrap_phase_deg(omega, a, tau):
     """Unwrapped phase of L = R·e^(−jωτ) [deg] from a = arg R [rad] along each row: wrapped
     steps of arg R minus the exact delay steps, started in (−360°, 0.5°]."""
-    d = _wrap_rad(np.diff(a, axis=1)) - tau * np.diff(omega, axis=1)
-    p0 = np.rad2deg(_wrap_rad(a[:, :1] - tau * omega[:, :1]))
+    d = wrap_rad(np.diff(a, axis=1)) - tau * np.diff(omega, axis=1)
+    p0 = np.rad2deg(wrap_rad(a[:, :1] - tau * omega[:, :1]))
     p0 = np.where(p0 > 0.5, p0 - 360.0, p0)
     out = np.empty(a.shape)
     out[:, :1] = p0

@@ -27,7 +27,7 @@ import numpy as np
 from ..model import LoopModel, open_loop_response
 from . import _kernels
 from .fastloop import LoopEvaluator
-from .grid import unwrap_phase_deg
+from .grid import unwrap_phase_deg, wrap_rad
 
 __all__ = ["CrossingTable", "Crossings", "find_crossings", "unwrapped_phase_deg", "stability_interval",
            "phase_margins", "grid_crossings", "flex_peaks", "group_extreme", "flex_figures", "wrap180", "evaluate_at", "FLEX_BAND"]
@@ -137,7 +137,7 @@ def _refine_all(ev: LoopEvaluator, omega, phase, a, lnmag, i, k, target, is_phas
     tau_deg = np.rad2deg(ev.tau)
     w_l, w_r, phi_l = omega[i, k], omega[i, k + 1], phase[i, k]
     rot = np.exp(-1j * a[i, k])
-    d_arg = np.abs(np.angle(np.exp(1j * (a[i, k + 1] - a[i, k]))))
+    d_arg = np.abs(wrap_rad(a[i, k + 1] - a[i, k]))
     lin = is_phase & (ev.tau * (w_r - w_l) > d_arg)
     xa = np.where(lin, 1.0, np.log(w_l))
     xb = np.where(lin, w_r / w_l, np.log(w_r))
