@@ -41,7 +41,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from serving import free_port, port_open, serve_command, stop  # noqa: E402
+from server_helpers import free_port, port_open, serve_command, stop  # noqa: E402
 
 PY = sys.executable
 BASELINE = [PY, "-c", "import numpy, scipy.linalg"]

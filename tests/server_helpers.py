@@ -1,5 +1,6 @@
 """Start and stop a real ``panel serve`` for tests: the one place the test suite does it
-(``tests/ui/conftest.py``, ``tests/app/test_serving.py``, ``tests/app/test_server_sessions.py``).
+(``tests/ui/conftest.py``, ``tests/app/test_serving.py``, ``tests/app/test_server_sessions.py``,
+``tests/app/test_serve_warmup.py``, ``benchmarks/bench_startup.py``).
 
 Readiness is checked without loading the server: poll the port (a TCP connect costs it nothing),
 then make ONE patient request of ``ready_path``.  Never retry ``GET /app`` on a short timeout:
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shlex
 import socket
 import subprocess
 import sys
@@ -55,6 +57,27 @@ def panel_serve_command(port: int, *extra: str) -> list[str]:
     """``panel serve app`` on 127.0.0.1:``port`` (this interpreter's Panel)."""
     return [sys.executable, "-m", "panel", "serve", "app", "--address", "127.0.0.1", "--port", str(port),
             f"--allow-websocket-origin=127.0.0.1:{port}", *extra]
+
+
+def serve_command(port: int, tree: Path = REPO_ROOT) -> list[str]:
+    """The ``panel serve`` command line of ``tree``'s ``make serve`` (a dry run of its Makefile),
+    run by this interpreter's panel."""
+    out = subprocess.run(["make", "-n", "-W", "pyproject.toml", "serve", f"PORT={port}"], cwd=tree,
+                         capture_output=True, text=True, check=True).stdout
+    lines = [ln for ln in out.replace("\\\n", " ").splitlines() if "panel serve" in ln]
+    assert lines, f"no 'panel serve' in the serve recipe:\n{out}"
+    cmd = shlex.split(lines[-1])
+    return [sys.executable, "-m", "panel", *cmd[cmd.index("serve"):]]
+
+
+def stop(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
+    """Terminate a server process; kill it if it has not ended within ``timeout_s``."""
+    proc.terminate()
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=timeout_s)
 
 
 @dataclass
@@ -107,12 +130,7 @@ def serve(log_path: Path, *, cmd: list[str] | None = None, port: int | None = No
             raise RuntimeError(f"GET {url} answered {status}:\n{served.log_tail()}")
         yield served
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
+        stop(proc)
 
 
 def process_cpu_s(pid: int) -> float:

@@ -11,7 +11,7 @@ import urllib.request
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from serving import ROOT, free_port, port_open, serve_command, stop  # noqa: E402
+from server_helpers import REPO_ROOT as ROOT, free_port, port_open, serve_command, stop  # noqa: E402
 
 START_TIMEOUT_S = 300.0  # an empty numba cache compiles the kernels before the port opens
 FIRST_PAGE_TIMEOUT_S = 180.0  # one patient GET: each GET /app builds a whole session
