@@ -26,6 +26,7 @@ from .design import (
     inspect_fault_tolerance,
     lq_design,
 )
+from .design.gains import resolve_integrator_off
 from .design.heritage import load_heritage_gains
 from .design.weights import MAX_QALPHA
 from .errors import InputError
@@ -227,7 +228,8 @@ def design(project: Project, database: CoefficientTable | None = None) -> Design
     lq = lq_design(float(at_d["M_alpha"][0]), float(at_d["M_beta"][0]), project.data["lq"]["Q"],
                    project.data["lq"]["R"], t_design_s=t_d, source=project.source)
     coeffs = db.at(t_grid)
-    off = project.data["schedule"].get("integrator_off", [])
+    events = flight_events(project, db)
+    off = resolve_integrator_off(project.data["schedule"].get("integrator_off", []), events, source=project.source)
     eq7 = gain_table(t_grid, coeffs["M_alpha"], coeffs["M_beta"], lq.zeta, lq.omega_d, lq.p0, off, source=db.source)
     given = None
     if project.data.get("gains"):
@@ -241,6 +243,6 @@ def design(project: Project, database: CoefficientTable | None = None) -> Design
         if given is not None:
             eq7 = inspect_fault_tolerance(eq7, spec)[0]
     if given is None:
-        return DesignResult(project, db, coeffs, lq, gains, inspection, flight_events(project, db))
-    return DesignResult(project, db, coeffs, lq, gains, inspection, flight_events(project, db), lq_gains=eq7,
+        return DesignResult(project, db, coeffs, lq, gains, inspection, events)
+    return DesignResult(project, db, coeffs, lq, gains, inspection, events, lq_gains=eq7,
                         gain_source=f"table: {given.table}", gain_input=given.input)

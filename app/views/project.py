@@ -9,6 +9,8 @@ import json
 
 import panel as pn
 
+from gcs_core.design.gains import format_integrator_off
+
 from ..usertext import download_name, md_text
 from .base import TabView, guarded, markdown
 
@@ -108,7 +110,7 @@ class ProjectView(TabView):
             + f"| | |\n|---|---|\n| plane | {md_text(d['plane'])} |\n"
             f"| database | {', '.join(f'{md_text(k)}: {md_text(v)}' for k, v in db.items())} |\n"
             f"| schedule | {sch['t_start_s']:g} … {sch['t_end_s']:g} s, step {sch['step_s']:g} s |\n"
-            f"| integrator off | {', '.join(f'[{a:g}, {b:g}] s' for a, b in sch.get('integrator_off', [])) or 'never'} |\n"
+            f"| integrator off | {md_text(format_integrator_off(sch.get('integrator_off', [])))} |\n"
             f"| Q | {md_text(json.dumps(lq['Q']))} |\n| R | {lq['R']:.4g} |\n"
             f"| design time | {md_text(lq.get('design_time', 'max_qalpha'))} |\n"
             f"| scenarios | {len(d.get('scenarios', []))} |\n"

@@ -40,6 +40,10 @@ COEFFICIENT_COLUMNS: dict[str, str] = {
     "notch_omega": "rad/s, notch frequency (tracks over flight when present)",
     "notch_zeta_zero": "notch numerator damping",
     "notch_zeta_pole": "notch denominator damping",
+    "thrust_n": "N, thrust of the steering (vectored) engines, the thrust of M_beta (disturbance torques)",
+    "inertia_kgm2": "kg·m², moment of inertia about the c.g., axis of the plane (disturbance torques)",
+    "thrust_axial_n": "N, all the thrust along the body axis, vectored and fixed engines (c.g.-offset torque; "
+                      "defaults to thrust_n)",
 }
 REQUIRED = ("t_s", "M_alpha", "M_beta")
 #: Per-mode bending columns ``bendN_<field>`` with units; ``slope_att`` is optional.
@@ -236,6 +240,11 @@ def _validate(table: CoefficientTable) -> list[str]:
     if "gamma_deg" in table.columns:
         check_rows(np.abs(table.columns["gamma_deg"]) > 90.0, "must be in [−90, 90] degrees", source=src,
                    column="gamma_deg", t_s=t)
+    for c in ("thrust_n", "thrust_axial_n"):
+        if c in table.columns:
+            check_rows(table.columns[c] < 0, "must be ≥ 0", source=src, column=c, t_s=t)
+    if "inertia_kgm2" in table.columns:
+        check_rows(table.columns["inertia_kgm2"] <= 0, "must be > 0", source=src, column="inertia_kgm2", t_s=t)
     return _check_z_alpha_aero(table)
 
 

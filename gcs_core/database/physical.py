@@ -16,7 +16,8 @@ the nose.  Every formula, sign and source is in ``docs/coefficients.md``:
 
 T_c is the vectored thrust (``thrust_n``), T the total thrust along the body axis
 (``thrust_total_n``, default T_c), CA the axial-force coefficient (``ca``, default 0), x_exit the
-nozzle exit station (``x_exit_m``, default 0: the base).
+nozzle exit station (``x_exit_m``, default 0: the base).  The table also carries
+``thrust_n`` = T_c, ``thrust_axial_n`` = T and ``inertia_kgm2`` = I for the simulator's disturbance torques.
 """
 
 from __future__ import annotations
@@ -199,6 +200,7 @@ def load_physical_database(folder=None, files: Mapping[str, str] | None = None,
         "altitude_m": tr["altitude_m"],
         "gamma_deg": tr["gamma_deg"],
     }
+    cols.update(thrust_n=T_c, thrust_axial_n=T_axial, inertia_kgm2=inertia)  # disturbance torques (simulation/disturbance.py)
     if have("structure.csv"):
         st = read("structure.csv", ["t_s"], patterns=[_BEND_PAT], index="t_s")
         sc = interp_columns(st["t_s"], {k: v for k, v in st.items() if k != "t_s"}, t,

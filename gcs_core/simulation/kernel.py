@@ -10,13 +10,22 @@ with the same operation order, in float64:
 1. delay line: u_d at k and k + 1 from a per-run ring buffer of the command u_c (linear
    interpolation for the fraction of a step);
 2. ideal actuator only: rate / position limits and dead zone + backlash on u_d;
-3. P block: x ← Φ x + G0 [u_d, δ, α_w]_k + G1 [u_d, ·, α_w]_{k+1} (FOH, exact discretisation);
+3. P block: x ← Φ x + G0 [u_d, δ, α_w, d]_k + G1 [u_d, ·, α_w, d]_{k+1} (FOH, exact
+   discretisation; d the disturbance moment);
 4. nozzle nonlinearity on the actuator state (rate limit, position stop, dead zone, backlash),
    fed back as the correction δ through the G1 (this step) and G0 (next step) columns;
 5. sensors (θ_m, ω_m) + instrument biases + sensor faults (scale, additive, stuck);
-6. C block (continuous FOH, or sampled ZOH updated at its ticks);
-7. recording, maxima, divergence check (every ``check_every`` steps: a diverged run is
-   stopped and kept at rest).
+   The P-block matrices (and the C block's, below) are those of the segment's first step
+   interpolated linearly to those of its last step, updated every ``iopt[I_BLEND_EVERY]`` steps
+   at the weight of the group's middle step (``segments.blend_weights``): the plant follows its
+   data to second order within a segment;
+6. C block (continuous FOH, or sampled ZOH updated at its ticks) with the gains of the step
+   (or tick) k + 1, ``gains[k + 1] = (KP, KI, KD, on)``: the block's discrete matrices are
+   linear in the gains (``simulator._c_units``), Φ = Φ0 + KI·Φ_I and
+   G = on·G_on + KP·G_P + KD·G_D + KI·G_I, so they are combined per step from the segment's unit
+   matrices;
+7. recording, maxima (and the largest |β − β_trim|), divergence check (every ``check_every``
+   steps: a diverged run is stopped and kept at rest).
 
 Option layout (``iopt`` int64, ``fopt`` float64) and per-run state layout (``sv`` float64,
 ``iv`` int64) are given by the ``I_*``, ``F_*``, ``S_*``, ``V_*`` constants below; the arrays
@@ -39,16 +48,24 @@ from .. import threads
 I_HAS_ACT, I_HAS_RATE, I_SAMPLED, I_M_TICK, I_NONLINEAR, I_HAS_WIND, I_HAS_BIAS, I_ONLINE, \
     I_REC_EVERY, I_I_THETA, I_I_ALPHA, I_CHECK_EVERY, I_PAD, I_N_STEPS, I_FAULTS, \
     I_ADD_ATT, I_ADD_GYRO, I_SCALE_ATT, I_SCALE_GYRO, I_SCALE_FROM_ATT, I_SCALE_FROM_GYRO, \
-    I_STUCK_ATT, I_STUCK_GYRO, N_IOPT = range(24)
+    I_STUCK_ATT, I_STUCK_GYRO, I_HAS_DIST, I_HAS_TRIM, I_BLEND, I_BLEND_EVERY, N_IOPT = range(28)
 # float options (fopt)
 F_LIM, F_RATE_LIM, F_RATE_DT, F_BACKLASH, F_DEAD, F_THETA_DIV, N_FOPT = range(7)
 # per-run float state (sv)
 S_UC, S_BETA_ACT, S_BETA, S_BETA_BL, S_DELTA0, S_MAX_BETA, S_MAX_RATE, S_SAT, S_DIV_AT, \
-    S_HELD_ATT, S_HELD_GYRO, N_SV = range(12)
+    S_HELD_ATT, S_HELD_GYRO, S_MAX_DYN, N_SV = range(13)
 # per-run integer state (iv)
 V_DIVERGED, V_DIV_IDX, V_HELD_ATT, V_HELD_GYRO, N_IV = range(5)
 
 IA = 0  # actuator position state (its rate is IA + 1)
+
+
+@njit(cache=True)
+def _blend_weight(k_rel, span, every):
+    """Interpolation weight (0 … 1) of the group of ``every`` steps starting at step k_rel of a
+    segment whose last step is ``span``: that of the group's middle step
+    (``segments.blend_weights``)."""
+    return min(k_rel + 0.5 * (every - 1), span) / span
 
 
 @njit(cache=True)
@@ -106,21 +123,27 @@ def _fault(val, k, r, add, has_add, sc, has_scale, scale_from, stuck_from, sv, i
 
 
 @njit(cache=True)
-def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_ref, t, alpha_w, n_d, f_d,
-                 sensor_bias, add_att, add_gyro, sc_att, sc_gyro, iopt, fopt,
-                 x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
+def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
+                 gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
+                 sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
     """Advance run ``r`` over the steps k0 … k1 − 1 (see :func:`advance` for the arguments)."""
     nx = x.shape[1]
     nc = xc.shape[1]
     L = ring.shape[1]
     G = PhiT.shape[0]
     n_aw = alpha_w.shape[0]
+    n_ds = dist.shape[0]
     has_act = iopt[I_HAS_ACT] != 0
     has_rate = iopt[I_HAS_RATE] != 0
     sampled = iopt[I_SAMPLED] != 0
     m_tick = iopt[I_M_TICK]
     nonlinear = iopt[I_NONLINEAR] != 0
     has_wind = iopt[I_HAS_WIND] != 0
+    has_dist = iopt[I_HAS_DIST] != 0
+    has_trim = iopt[I_HAS_TRIM] != 0
+    blend = iopt[I_BLEND] != 0 and k1 - k0 > 1
+    span = k1 - k0 - 1
+    every = max(iopt[I_BLEND_EVERY], 1)
     has_bias = iopt[I_HAS_BIAS] != 0
     online = iopt[I_ONLINE] != 0
     rec_every = iopt[I_REC_EVERY]
@@ -146,10 +169,35 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_re
     theta_div = fopt[F_THETA_DIV]
     g = r if G > 1 else 0
     ra = r if n_aw > 1 else 0
-    PT = PhiT[g]  # PT[j, i] = Φ[i, j]: column-wise products, summed over j in order
-    g0u, g0d, g0w = G0T[g, 0], G0T[g, 1], G0T[g, 2]
-    g1u, g1d, g1w = G1T[g, 0], G1T[g, 1], G1T[g, 2]
-    c0, c1 = Cm[g, 0], Cm[g, 1]
+    rd = r if n_ds > 1 else 0
+    PT0 = PhiT[g]  # PT[j, i] = Φ[i, j]: column-wise products, summed over j in order
+    DPT = dPhiT[g]
+    PT = PT0.copy()  # the matrix of the current group of steps
+    # input columns and sensor rows of the step (blended from those of the segment's first step)
+    gb = np.empty((10, nx))
+    ga = np.empty((10, nx))
+    gd = np.zeros((10, nx))
+    for i in range(nx):
+        for m in range(4):
+            ga[m, i] = G0T[g, m, i]
+            ga[4 + m, i] = G1T[g, m, i]
+            if blend:
+                gd[m, i] = dG0T[g, m, i]
+                gd[4 + m, i] = dG1T[g, m, i]
+        ga[8, i] = Cm[g, 0, i]
+        ga[9, i] = Cm[g, 1, i]
+        if blend:
+            gd[8, i] = dCm[g, 0, i]
+            gd[9, i] = dCm[g, 1, i]
+    for m in range(10):
+        for i in range(nx):
+            gb[m, i] = ga[m, i]
+    g0u, g0d, g0w, g0t = gb[0], gb[1], gb[2], gb[3]
+    g1u, g1d, g1w, g1t = gb[4], gb[5], gb[6], gb[7]
+    c0, c1 = gb[8], gb[9]
+    cPb = cPhi.copy()
+    cUb = cU.copy()
+    cCb = cCn.copy()
     acc = np.empty(nx)
     xv = x[r].copy()
     xn = np.empty(nx)
@@ -164,6 +212,7 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_re
     delta0 = sv[r, S_DELTA0]
     max_beta = sv[r, S_MAX_BETA]
     max_rate = sv[r, S_MAX_RATE]
+    max_dyn = sv[r, S_MAX_DYN]
     sat = sv[r, S_SAT]
     n0 = n_d[r]
     f0 = f_d[r]
@@ -172,7 +221,24 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_re
     c_tick = k0 % m_tick  # after the increment at step k: (k + 1) mod m, m meaning 0
     c_rec = k0 % rec_every
     c_chk = k0 % check_every
+    c_blend = 1  # steps to the next update of the interpolated matrices
     for k in range(k0, k1):
+        c_blend -= 1
+        if blend and c_blend == 0:
+            c_blend = every
+            wb = _blend_weight(k - k0, span, every)
+            for j in range(nx):
+                for i in range(nx):
+                    PT[j, i] = PT0[j, i] + wb * DPT[j, i]
+            for m in range(10):
+                for i in range(nx):
+                    gb[m, i] = ga[m, i] + wb * gd[m, i]
+            for i in range(nc):
+                cCb[i] = cCn[i] + wb * dcCn[i]
+                for j in range(nc):
+                    cPb[i, j] = cPhi[i, j] + wb * dcPhi[i, j]
+                for m in range(7):
+                    cUb[m, i] = cU[m, i] + wb * dcU[m, i]
         # ---- delay line: u_d at k and k + 1 ----
         # logical buffer index i is stored at i % L; w = pad + k + 1 (this step's write)
         p0 = _wrap(w - 1 - n0, L)          # b0 = pad + k − n0
@@ -207,6 +273,11 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_re
         if has_wind:
             aw0 = alpha_w[ra, k]
             aw1 = alpha_w[ra, k + 1]
+        ds0 = 0.0
+        ds1 = 0.0
+        if has_dist:
+            ds0 = dist[rd, k]
+            ds1 = dist[rd, k + 1]
         for i in range(nx):
             acc[i] = 0.0
         for j in range(nx):
@@ -217,6 +288,8 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_re
             v = acc[i] + ud0 * g0u[i] + ud1 * g1u[i]
             if has_wind:
                 v += aw0 * g0w[i] + aw1 * g1w[i]
+            if has_dist:
+                v += ds0 * g0t[i] + ds1 * g1t[i]
             if use_d0:
                 v += delta0 * g0d[i]
             xn[i] = v
@@ -256,6 +329,8 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_re
         if online:
             max_beta = _nanmax(max_beta, abs(b_noz))
             max_rate = _nanmax(max_rate, abs(b_noz - beta))
+            if has_trim:
+                max_dyn = _nanmax(max_dyn, abs(b_noz - trim[0, k + 1]))
         beta = b_noz
         # ---- sensors, biases and faults ----
         m1a = 0.0
@@ -271,36 +346,48 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_re
                          sv, iv, S_HELD_ATT, V_HELD_ATT)
             m1g = _fault(m1g, k + 1, r, add_gyro, has_add_g, sc_gyro, has_sc_g, sc_from_g, stuck_g,
                          sv, iv, S_HELD_GYRO, V_HELD_GYRO)
-        # ---- controller ----
+        # ---- controller (gains of step k + 1) ----
         tr0 = theta_ref[k]
         tr1 = theta_ref[k + 1]
+        kp = gains[k + 1, 0]
+        ki = gains[k + 1, 1]
+        kd = gains[k + 1, 2]
+        on = gains[k + 1, 3]
         if sampled:
             c_tick += 1
             if c_tick == m_tick:
                 c_tick = 0
-                s = 0.0
-                for j in range(nc):
-                    s += xcv[j] * cC[j]
-                u_c = (s + (m1a * cD[1] + m1g * cD[2])) + cD[0] * tr1
-                for i in range(nc):
+                e1 = tr1 - m1a
+                xi = xcv[0]
+                s = ki * xi
+                for j in range(1, nc):
+                    s += xcv[j] * cCb[j]
+                u_c = (s + kp * e1) - kd * m1g
+                xcn[0] = xi + on * (cxi[0] * e1)
+                for i in range(1, nc):
                     s = 0.0
-                    for j in range(nc):
-                        s += xcv[j] * cPhi[i, j]
-                    xcn[i] = (s + (m1a * cG0[i, 1] + m1g * cG0[i, 2])) + cG0[i, 0] * tr1
+                    for j in range(1, nc):
+                        s += xcv[j] * cPb[i, j]
+                    xcn[i] = ((s + ki * xi * cUb[0, i]) + (kp * cUb[1, i] + ki * cUb[3, i]) * e1) + kd * (cUb[5, i] * m1g)
                 for i in range(nc):
                     xcv[i] = xcn[i]
         else:
-            for i in range(nc):
+            e0 = tr0 - m0a
+            e1 = tr1 - m1a
+            xi = xcv[0]
+            xcn[0] = xi + on * (cxi[0] * e0 + cxi[1] * e1)
+            for i in range(1, nc):
                 s = 0.0
-                for j in range(nc):
-                    s += xcv[j] * cPhi[i, j]
-                xcn[i] = ((s + (m0a * cG0[i, 1] + m0g * cG0[i, 2])) + (m1a * cG1[i, 1] + m1g * cG1[i, 2])) \
-                    + (cG0[i, 0] * tr0 + cG1[i, 0] * tr1)
-            s = 0.0
+                for j in range(1, nc):
+                    s += xcv[j] * cPb[i, j]
+                xcn[i] = (((s + ki * xi * cUb[0, i]) + (kp * cUb[1, i] + ki * cUb[3, i]) * e0)
+                          + (kp * cUb[2, i] + ki * cUb[4, i]) * e1) + kd * (cUb[5, i] * m0g + cUb[6, i] * m1g)
+            s = ki * xcn[0]
             for j in range(nc):
                 xcv[j] = xcn[j]
-                s += xcv[j] * cC[j]
-            u_c = (s + (m1a * cD[1] + m1g * cD[2])) + cD[0] * tr1
+            for j in range(1, nc):
+                s += xcv[j] * cCb[j]
+            u_c = (s + kp * e1) - kd * m1g
             m0a = m1a
             m0g = m1g
         ring[r, w] = u_c
@@ -355,29 +442,36 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_re
     sv[r, S_DELTA0] = delta0
     sv[r, S_MAX_BETA] = max_beta
     sv[r, S_MAX_RATE] = max_rate
+    sv[r, S_MAX_DYN] = max_dyn
     sv[r, S_SAT] = sat
 
 
 @njit(cache=True, nogil=True)
-def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_ref, t, alpha_w, n_d, f_d,
-            sensor_bias, add_att, add_gyro, sc_att, sc_gyro, iopt, fopt,
-            x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
+def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
+            gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att, sc_gyro,
+            iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
     """Advance the runs r0 … r1 − 1 over the steps k0 … k1 − 1 (one parameter segment).
 
-    Matrices (transposed): ``PhiT`` (G, nx, nx) = Φᵀ, ``G0T``/``G1T`` (G, 3, nx) rows for the
-    inputs [u_d, δ, α_w], ``Cm`` (G, 2, nx) outputs [θ_m, ω_m]; G = 1 (shared by the runs) or
-    n_runs (per run).  Controller: ``cPhi`` (nc, nc), ``cG0``/``cG1`` (nc, 3) inputs
-    [θref, θ_m, ω_m], ``cC`` (nc,), ``cD`` (3,).  Signals: ``theta_ref``, ``t`` (n_steps + 1,);
-    ``alpha_w`` (1 or n_runs, n_steps + 1).  Delay: ``n_d`` (n_runs,) whole steps, ``f_d``
-    (n_runs,) fraction.  Biases ``sensor_bias`` (n_runs, 2); faults ``add_*`` (n_runs,
-    n_steps + 1), ``sc_*`` (n_runs,).  State (updated in place): ``x`` (n_runs, nx), ``xc``
-    (n_runs, nc), ``meas0`` (n_runs, 2), ``ring`` (n_runs, L) command ring buffer, ``sv``, ``iv``;
-    records (n_rec, n_runs) (``r_meas`` (n_rec, n_runs, 2)).
+    Matrices (transposed): ``PhiT`` (G, nx, nx) = Φᵀ, ``G0T``/``G1T`` (G, 4, nx) rows for the
+    inputs [u_d, δ, α_w, d], ``Cm`` (G, 2, nx) outputs [θ_m, ω_m]; G = 1 (shared by the runs) or
+    n_runs (per run); ``dPhiT``, ``dG0T``, ``dG1T``, ``dCm`` their change from the segment's
+    first to its last step (interpolated linearly when ``iopt[I_BLEND]``).  Controller unit
+    matrices of the segment's first step (``simulator._c_units``): ``cPhi`` (nc, nc) = Φ0, ``cU``
+    (7, nc) rows Φ_I[:, ξ], G0_P, G1_P, G0_I, G1_I (θref columns), G0_D, G1_D (ω_m columns), ``cCn``
+    (nc,) the notch output row, and ``dcPhi``, ``dcU``, ``dcCn`` their changes to the last step;
+    ``cxi`` (2,) the ξ row of G0_on, G1_on;
+    ``gains`` (n_steps + 1, 4) = (KP, KI, KD, on) per step.  Signals: ``theta_ref``, ``t``
+    (n_steps + 1,); ``alpha_w`` and ``dist`` (1 or n_runs, n_steps + 1); ``trim`` (1, n_steps + 1)
+    the trim nozzle [rad].  Delay: ``n_d`` (n_runs,) whole steps, ``f_d`` (n_runs,) fraction.
+    Biases ``sensor_bias`` (n_runs, 2); faults ``add_*`` (n_runs, n_steps + 1), ``sc_*`` (n_runs,).
+    State (updated in place): ``x`` (n_runs, nx), ``xc`` (n_runs, nc), ``meas0`` (n_runs, 2),
+    ``ring`` (n_runs, L) command ring buffer, ``sv``, ``iv``; records (n_rec, n_runs) (``r_meas``
+    (n_rec, n_runs, 2)).
     """
     for r in range(r0, r1):
-        _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, cPhi, cG0, cG1, cC, cD, theta_ref, t, alpha_w, n_d, f_d,
-                     sensor_bias, add_att, add_gyro, sc_att, sc_gyro, iopt, fopt,
-                     x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz)
+        _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
+                     gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
+                     sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz)
 
 
 #: a batch is split over the threads in parts of at least this many runs (so 8 runs use two)
@@ -386,5 +480,8 @@ MIN_RUNS_PER_THREAD = 4
 
 def advance_batch(n_runs, k0, k1, *args):
     """:func:`advance` over the runs 0 … n_runs − 1 (``args``: from ``PhiT`` on), split over the
-    threads by :func:`gcs_core.threads.split`."""
+    threads by :func:`gcs_core.threads.split` (a batch too small to split runs in this thread)."""
+    if n_runs < 2 * MIN_RUNS_PER_THREAD:
+        advance(0, n_runs, k0, k1, *args)
+        return
     threads.split(n_runs, lambda r0, r1: advance(r0, r1, k0, k1, *args), MIN_RUNS_PER_THREAD)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .segments import blend_weights
+
 __all__ = ["reference_loop", "dead_zone", "backlash_step"]
 
 #: The clip ufunc itself (``np.clip`` adds ~3 µs of Python wrapping per call in the step loop).
@@ -38,12 +40,13 @@ def _limits(b, b_prev, rate_dt, lim):
 
 def reference_loop(loop) -> tuple:
     """Run the step loop of a :class:`~gcs_core.simulation.simulator.StepLoop` (every run at once)
-    and fill its record arrays.  Returns (max_beta, max_rate, sat_steps, diverged, diverged_at,
-    div_idx), each (n_runs,), as the compiled ``simulator._kernel_loop`` does."""
+    and fill its record arrays.  Returns (max_beta, max_rate, max_dyn, sat_steps, diverged,
+    diverged_at, div_idx), each (n_runs,), as the compiled ``simulator._kernel_loop`` does."""
     o = loop.opts
     seg_of_step, n_steps, t, theta_ref, alpha_w = (loop.seg_of_step, loop.n_steps, loop.t, loop.theta_ref,
                                                    loop.alpha_w)
-    cPhi, cG0, cG1, cC, cD = loop.controller
+    (cu, cu_last), gains, dist, trim = loop.controller, loop.gains, loop.dist, loop.trim
+    h0, h1 = cu.xi
     faults, sensor_bias, n_d, f_d, pad = loop.faults, loop.sensor_bias, loop.n_d, loop.f_d, loop.pad
     progress = loop.progress
     r_theta, r_alpha, r_meas, r_cmd, r_noz = loop.rec
@@ -71,6 +74,7 @@ def reference_loop(loop) -> tuple:
     delta0 = np.zeros(n_runs)
     max_beta = np.zeros(n_runs)
     max_rate = np.zeros(n_runs)
+    max_dyn = np.zeros(n_runs)
     sat_steps = np.zeros(n_runs)
     diverged = np.zeros(n_runs, dtype=bool)
     diverged_at = np.full(n_runs, np.nan)
@@ -91,27 +95,31 @@ def reference_loop(loop) -> tuple:
             j = seg_of_step[k]
             if j != cur:
                 cur = j
-                blk = loop.segment_blocks(j)
-                if loop.shared:
-                    PhiT = blk.Phi[0].T.copy()
-                    G0, G1, Cm = blk.G0[0], blk.G1[0], blk.C[0]
-                    g_ud0, g_ud1, g_d0, g_d1 = G0[:, 0], G1[:, 0], G0[:, 1], G1[:, 1]
-                    g_w0, g_w1 = G0[:, 2], G1[:, 2]
-                    CmT = Cm[:2].T.copy()
-                    batched = False
-                else:
-                    PhiT = np.swapaxes(blk.Phi, 1, 2).copy()
-                    g_ud0, g_ud1 = blk.G0[:, :, 0], blk.G1[:, :, 0]
-                    g_d0, g_d1 = blk.G0[:, :, 1], blk.G1[:, :, 1]
-                    g_w0, g_w1 = blk.G0[:, :, 2], blk.G1[:, :, 2]
-                    CmT = np.swapaxes(blk.C[:, :2], 1, 2).copy()
-                    batched = True
-                cPhiT = cPhi[j].T.copy()
-                cG0m, cG1m = cG0[j][:, 1:].T.copy(), cG1[j][:, 1:].T.copy()
-                cg0r, cg1r = cG0[j][:, 0], cG1[j][:, 0]
-                cCj, cDm, cDr = cC[j], cD[j][1:], cD[j][0]
-                if progress is not None:
+                first, last = loop.segment_blocks(j)
+                k_first = k
+                span = int(np.count_nonzero(seg_of_step == j)) - 1
+                batched = not loop.shared
+                if loop.progress is not None:
                     progress(k / n_steps)
+            # the segment's matrices at this step: first step's interpolated to the last step's
+            wb = float(blend_weights(k - k_first, span, loop.blend_every[j]))
+            Phi = first.Phi + wb * (last.Phi - first.Phi)
+            G0 = first.G0 + wb * (last.G0 - first.G0)
+            G1 = first.G1 + wb * (last.G1 - first.G1)
+            Cm = first.C[:, :2] + wb * (last.C[:, :2] - first.C[:, :2])
+            if batched:
+                PhiT = np.swapaxes(Phi, 1, 2)
+                g_ud0, g_ud1, g_d0, g_d1 = G0[:, :, 0], G1[:, :, 0], G0[:, :, 1], G1[:, :, 1]
+                g_w0, g_w1, g_t0, g_t1 = G0[:, :, 2], G1[:, :, 2], G0[:, :, 3], G1[:, :, 3]
+                CmT = np.swapaxes(Cm, 1, 2)
+            else:
+                PhiT = Phi[0].T
+                g_ud0, g_ud1, g_d0, g_d1 = G0[0, :, 0], G1[0, :, 0], G0[0, :, 1], G1[0, :, 1]
+                g_w0, g_w1, g_t0, g_t1 = G0[0, :, 2], G1[0, :, 2], G0[0, :, 3], G1[0, :, 3]
+                CmT = Cm[0].T
+            nPhiT = (cu.Phi0[j] + wb * (cu_last.Phi0[j] - cu.Phi0[j]))[1:, 1:].T  # notch block (ξ decoupled in Φ0)
+            uI, uP0, uP1, uI0, uI1, uD0, uD1 = (row[1:] for row in cu.U[j] + wb * (cu_last.U[j] - cu.U[j]))
+            Cn = (cu.Cn[j] + wb * (cu_last.Cn[j] - cu.Cn[j]))[1:]
             # delay line: u_d at k and k+1
             if same_delay:
                 n0, f0 = int(n_d[0]), float(f_d[0])
@@ -144,6 +152,8 @@ def reference_loop(loop) -> tuple:
                 x = x @ PhiT + ud0[:, None] * g_ud0 + ud1[:, None] * g_ud1
             if alpha_w is not None:
                 x += alpha_w[:, k, None] * g_w0 + alpha_w[:, k + 1, None] * g_w1
+            if dist is not None:
+                x += dist[:, k, None] * g_t0 + dist[:, k + 1, None] * g_t1
             if nl_prev:
                 x += delta0[:, None] * g_d0
             # ---- nonlinearity on the actuator output ----
@@ -176,6 +186,8 @@ def reference_loop(loop) -> tuple:
             if online:
                 np.maximum(max_beta, np.abs(b_noz), out=max_beta)
                 np.maximum(max_rate, np.abs(b_noz - beta), out=max_rate)
+                if trim is not None:
+                    np.maximum(max_dyn, np.abs(b_noz - trim[0, k + 1]), out=max_dyn)
             beta = b_noz
             # ---- sensors and faults ----
             if batched:
@@ -187,14 +199,26 @@ def reference_loop(loop) -> tuple:
             if fault_active:
                 meas1[:, 0] = faults.read(k + 1, "attitude", meas1[:, 0])
                 meas1[:, 1] = faults.read(k + 1, "rate_gyro", meas1[:, 1])
-            # ---- controller ----
+            # ---- controller (gains of step k + 1; the unit matrices of simulator._c_units) ----
+            kp, ki, kd, on = gains[k + 1]
             if sampled:
                 if (k + 1) % m_tick == 0:
-                    u_c = xc @ cCj + meas1 @ cDm + cDr * theta_ref[k + 1]
-                    xc = xc @ cPhiT + meas1 @ cG0m + (cg0r * theta_ref[k + 1])
+                    e1 = theta_ref[k + 1] - meas1[:, 0]
+                    xi = xc[:, 0].copy()
+                    u_c = ((ki * xi + xc[:, 1:] @ Cn) + kp * e1) - kd * meas1[:, 1]
+                    notch = (((xc[:, 1:] @ nPhiT + (ki * xi)[:, None] * uI) + e1[:, None] * (kp * uP0 + ki * uI0))
+                             + kd * (meas1[:, 1, None] * uD0))
+                    xc[:, 0] = xi + on * (h0 * e1)
+                    xc[:, 1:] = notch
             else:
-                xc = xc @ cPhiT + meas0 @ cG0m + meas1 @ cG1m + (cg0r * theta_ref[k] + cg1r * theta_ref[k + 1])
-                u_c = xc @ cCj + meas1 @ cDm + cDr * theta_ref[k + 1]
+                e0 = theta_ref[k] - meas0[:, 0]
+                e1 = theta_ref[k + 1] - meas1[:, 0]
+                xi = xc[:, 0].copy()
+                notch = ((((xc[:, 1:] @ nPhiT + (ki * xi)[:, None] * uI) + e0[:, None] * (kp * uP0 + ki * uI0))
+                          + e1[:, None] * (kp * uP1 + ki * uI1)) + kd * (meas0[:, 1, None] * uD0 + meas1[:, 1, None] * uD1))
+                xc[:, 0] = xi + on * (h0 * e0 + h1 * e1)
+                xc[:, 1:] = notch
+                u_c = ((ki * xc[:, 0] + xc[:, 1:] @ Cn) + kp * e1) - kd * meas1[:, 1]
                 meas0 = meas1
             Ubuf[pad + k + 1] = u_c
             # ---- record ----
@@ -225,4 +249,4 @@ def reference_loop(loop) -> tuple:
                     delta0 = np.where(diverged, 0.0, delta0)
                     beta_act = np.where(diverged, 0.0, beta_act)
                     beta = np.where(diverged, 0.0, beta)
-    return max_beta, max_rate, sat_steps, diverged, diverged_at, div_idx
+    return max_beta, max_rate, max_dyn, sat_steps, diverged, diverged_at, div_idx
