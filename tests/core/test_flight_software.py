@@ -108,13 +108,13 @@ def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
     from gcs_core.simulation import RunSet, parse_scenarios
 
     seen = []
-    real = sim._c_block
+    real = sim._c_units
 
-    def spy(KP, KI, KD, on, notch, dt, hold):
+    def spy(notch, n, h, hold):
         seen.append(None if notch is None else tuple(np.array(x, float) for x in notch))
-        return real(KP, KI, KD, on, notch, dt, hold)
+        return real(notch, n, h, hold)
 
-    monkeypatch.setattr(sim, "_c_block", spy)
+    monkeypatch.setattr(sim, "_c_units", spy)
     scen = replace(parse_scenarios(vls_pitch.project)[0], frozen_time=101.0)
     scen = replace(scen, t1=scen.t0 + 0.05)
     sim.simulate_batch(vls_pitch, scen, RunSet.from_arrays(1, time_shift_s=2.0))
