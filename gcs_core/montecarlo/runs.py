@@ -158,16 +158,7 @@ def dispersed_margins(design_result, runs, frequency_range=None) -> dict:
         m = idx.size
         t_plant = np.clip(t[None, :] + sub.time_shift_s[:, None], db.t_s[0], db.t_s[-1]).ravel()
         c = db.at(t_plant)
-        rep = lambda a: np.repeat(a, n)  # noqa: E731  (runs outer, instants inner)
-        cols = {}
-        for name, f in (("M_alpha", sub.M_alpha_scale), ("M_beta", sub.M_beta_scale), ("M_q", sub.M_q_scale),
-                        ("Z_alpha", sub.Z_alpha_scale), ("Z_beta", sub.Z_beta_scale)):
-            if name in c:
-                cols[name] = c[name] * rep(f)
-        for i in range(1, c.n_bending + 1):
-            cols[f"bend{i}_omega"] = c[f"bend{i}_omega"] * rep(sub.bend_omega_scale)
-            cols[f"bend{i}_zeta"] = c[f"bend{i}_zeta"] * rep(sub.bend_zeta_scale)
-        c = replace(c.with_columns(**cols), t_s=np.tile(t, m))
+        c = replace(c.with_columns(**sub.disperse(c, n)), t_s=np.tile(t, m))  # runs outer, instants inner
         tile = lambda a: None if a is None else np.tile(a, m)  # noqa: E731
         model = build_loop_model(project, c, tile(g.KP), tile(g.KI), tile(g.KD), tile(g.integrator_on))
         model = replace(model, notch_omega=tile(nominal.notch_omega), notch_zeta_zero=tile(nominal.notch_zeta_zero),

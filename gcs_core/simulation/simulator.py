@@ -165,6 +165,20 @@ class RunSet:
     def select(self, idx) -> "RunSet":
         return RunSet(**{f.name: np.atleast_1d(getattr(self, f.name)[idx]) for f in fields(self)})
 
+    def disperse(self, coeffs, n_rep: int) -> dict:
+        """The dispersed plant columns of ``coeffs`` (a coefficient table at runs × ``n_rep``
+        instants, runs outer): Mα, Mβ, Mq, Zα, Zβ times their scales, the aerodynamic part
+        ``Z_alpha_aero`` times the Zα scale too (the ratio of the parts is kept, so the wind load
+        is dispersed with the normal force), every bending ω and ζ times theirs."""
+        rep = lambda a: np.repeat(a, n_rep)  # noqa: E731
+        scales = {"M_alpha": self.M_alpha_scale, "M_beta": self.M_beta_scale, "M_q": self.M_q_scale,
+                  "Z_alpha": self.Z_alpha_scale, "Z_alpha_aero": self.Z_alpha_scale, "Z_beta": self.Z_beta_scale}
+        cols = {name: coeffs[name] * rep(f) for name, f in scales.items() if name in coeffs}
+        for i in range(1, coeffs.n_bending + 1):
+            cols[f"bend{i}_omega"] = coeffs[f"bend{i}_omega"] * rep(self.bend_omega_scale)
+            cols[f"bend{i}_zeta"] = coeffs[f"bend{i}_zeta"] * rep(self.bend_zeta_scale)
+        return cols
+
 
 @dataclass(frozen=True)
 class SimulationResult:
@@ -402,20 +416,11 @@ def _coefficients(design_result, t_plant, scen, t_scen, runs_sub, n_rep):
     """Coefficient table at plant times (flattened runs × segments) with the dispersions."""
     db = design_result.database
     c = db.at(np.clip(t_plant, db.t_s[0], db.t_s[-1]))
-    rep = lambda a: np.repeat(a, n_rep)  # noqa: E731  (runs outer, segments inner)
-    thrust_scale = np.ones_like(t_plant)  # the scenario's thrust variant: Mβ × scale in its window
+    cols = runs_sub.disperse(c, n_rep)  # runs outer, segments inner
     tv = scen.thrust_variant
-    if tv is not None:
+    if tv is not None:  # the scenario's thrust variant: Mβ × scale in its window
         inside = (np.tile(t_scen, runs_sub.n) >= tv.t0) & (np.tile(t_scen, runs_sub.n) <= tv.t1)
-        thrust_scale = np.where(inside, tv.M_beta_scale, 1.0)
-    cols = {"M_alpha": c["M_alpha"] * rep(runs_sub.M_alpha_scale),
-            "M_beta": c["M_beta"] * rep(runs_sub.M_beta_scale) * thrust_scale}
-    for name in ("M_q", "Z_alpha", "Z_beta"):
-        if name in c:
-            cols[name] = c[name] * rep(getattr(runs_sub, f"{name}_scale"))
-    for i in range(1, c.n_bending + 1):
-        cols[f"bend{i}_omega"] = c[f"bend{i}_omega"] * rep(runs_sub.bend_omega_scale)
-        cols[f"bend{i}_zeta"] = c[f"bend{i}_zeta"] * rep(runs_sub.bend_zeta_scale)
+        cols["M_beta"] = cols["M_beta"] * np.where(inside, tv.M_beta_scale, 1.0)
     return c.with_columns(**cols)
 
 

@@ -97,10 +97,13 @@ def big_csv(path: Path, n_bytes: float = 10e6) -> Path:
     s.load_default()
     df = s.database.to_pandas().drop(columns=["q_alpha"])  # derived from q_dyn and alpha_deg
     t = df["t_s"].to_numpy()
-    n = int(len(df) * n_bytes / len(s.database_csv()))
-    tn = np.linspace(t[0], t[-1], n)
-    pd.DataFrame({c: np.interp(tn, t, df[c].to_numpy(float)) for c in df.columns}).to_csv(
-        path, index=False, float_format="%.10g")
+
+    def resampled(n: int) -> pd.DataFrame:
+        tn = np.linspace(t[0], t[-1], n)
+        return pd.DataFrame({c: np.interp(tn, t, df[c].to_numpy(float)) for c in df.columns})
+
+    probe = resampled(10 * len(df)).to_csv(index=False, float_format="%.10g")  # bytes per row as written
+    resampled(int(10 * len(df) * n_bytes / len(probe))).to_csv(path, index=False, float_format="%.10g")
     return path
 
 
