@@ -282,8 +282,9 @@ def stability_checks(stab) -> list[Check]:
             cls, counts = np.unique(np.asarray(stab.bend_class)[:, j], return_counts=True)
             value = ", ".join(f"{c}: {k}" for c, k in zip(cls, counts)) + " instants"
             checks.append(Check(f"stability: bending mode {j + 1} stabilised", status, value + failing,
-                                f"gain (peak ≤ {fmt(req['flex_gain_db'])} dB) or phase (|PM| ≥ "
-                                f"{fmt(req['flex_pm_deg'])}°) stabilised"))
+                                f"gain (|L| ≤ {fmt(req['flex_gain_db'])} dB near the mode) or phase (phase ≥ "
+                                f"{fmt(req['flex_pm_deg'])}° from −180° wherever |L| > "
+                                f"{fmt(req['flex_gain_db'])} dB) stabilised"))
         else:
             checks.append(Check(f"stability: {key}", status, failing.lstrip("; ")))
     return checks
