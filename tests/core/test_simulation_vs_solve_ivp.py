@@ -18,11 +18,11 @@ Equations (SI units, radians; θref = 0; Eq. 1 realised as in ``docs/conventions
     sensors    θ_m = θ + Σσ'ᵢηᵢ,   ω_raw = q + Σσᵢη̇ᵢ,   ω̈_m = ωg²·(ω_raw − ω_m) − 2ζg·ωg·ω̇_m
     controller e = −θ_m,  ξ̇ = on·e,  y_c = KP·e + KI·ξ − KD·ω_m
     notch      n̈ = −2ζp·ω_n·ṅ − ω_n²·n + y_c,   u_c = y_c + 2(ζz − ζp)·ω_n·ṅ,   ω_n = ω₁(t)
-    wind       α_w = V_w/U,  V_w = profile(h) + gust(s),  ḣ = max(U_db, 0),  ṡ = U·[t ≥ t_gust]
-
-**After physics-plant's wind change** (wind through Mα and Zα_aero only, altitude from the
-trajectory, V_w·sin γ) update :func:`wind_terms` (Zα → Zα_aero) and :func:`alpha_wind` (h from the
-``altitude_m`` column, V_w·sin γ), and drop the ḣ state.
+    wind       α_w = V_n/U,  V_n = profile(h(t))·sin γ(t) + gust(s),  ṡ = U·[t ≥ t_gust]
+               (h, γ the trajectory's altitude_m and gamma_deg columns; the horizontal profile
+               wind's component normal to the path; the gust is normal to the path)
+    wind terms q̇ += Mα·α_w,  α̇ −= (Zα_aero/U)·α_w   (the thrust part of Zα follows the body axis:
+               the wind acts through the aerodynamic part only, docs/coefficients.md)
 """
 
 from __future__ import annotations
@@ -39,10 +39,11 @@ from gcs_core.simulation import parse_scenarios, simulate_batch
 G = 9.80665
 COLUMNS = ("M_alpha", "M_beta", "M_q", "Z_alpha", "Z_beta", "U", "bend1_omega", "bend1_zeta", "bend1_gain",
            "bend1_slope_gyro", "bend1_slope_att", "bend2_omega", "bend2_zeta", "bend2_gain", "bend2_slope_gyro",
-           "bend2_slope_att")
+           "bend2_slope_att", "Z_alpha_aero", "altitude_m", "gamma_deg")
 IX = {c: i for i, c in enumerate(COLUMNS)}
 # state layout
-B, BD, TH, Q, AL, E1, E1D, E2, E2D, WM, WMD, XI, N1, N2, H, S = range(16)
+N_STATES = 15
+B, BD, TH, Q, AL, E1, E1D, E2, E2D, WM, WMD, XI, N1, N2, S = range(N_STATES)
 
 
 class Linear:
@@ -64,16 +65,17 @@ class Linear:
 
 
 def wind_terms(c, U, alpha_w):
-    """(q̇, α̇) contributions of the wind angle α_w: through Mα and Zα (the plant's wind column)."""
-    return c[IX["M_alpha"]] * alpha_w, -c[IX["Z_alpha"]] / U * alpha_w
+    """(q̇, α̇) contributions of the wind angle α_w: through Mα and the aerodynamic Zα_aero only."""
+    return c[IX["M_alpha"]] * alpha_w, -c[IX["Z_alpha_aero"]] / U * alpha_w
 
 
-def alpha_wind(z, U, wind):
-    """α_w = V_w/U: the jet-stream bell at the altitude state h plus the 1-cosine gust at the
-    distance s flown since the gust start."""
+def alpha_wind(z, c, U, wind):
+    """α_w = V_n/U: the jet-stream bell at the trajectory's altitude times sin γ (pitch plane)
+    plus the 1-cosine gust at the distance s flown since the gust start."""
     p, g = wind["profile"], wind["gust"]
     hp, w, vs = p.get("peak_altitude_m", 12000.0), p.get("width_m", 4000.0), p.get("surface_mps", 0.0)
-    v = vs + (p["peak_mps"] - vs) * np.exp(-(((z[H] - hp) / w) ** 2))
+    h, gamma = c[IX["altitude_m"]], np.deg2rad(c[IX["gamma_deg"]])
+    v = (vs + (p["peak_mps"] - vs) * np.exp(-(((h - hp) / w) ** 2))) * np.sin(gamma)
     dm = g["half_length_m"]
     if 0.0 <= z[S] <= 2.0 * dm:
         v += 0.5 * g["speed_mps"] * (1.0 - np.cos(np.pi * z[S] / dm))
@@ -127,7 +129,7 @@ class Loop:
     def rhs(self, t, z):
         c = self.plant(t)
         U = max(c[IX["U"]], self.umin)
-        aw = alpha_wind(z, U, self.wind)
+        aw = alpha_wind(z, c, U, self.wind)
         kp, ki, kd, on = self.gains(t)
         theta_m = z[TH] + c[IX["bend1_slope_att"]] * z[E1] + c[IX["bend2_slope_att"]] * z[E2]
         w_raw = z[Q] + c[IX["bend1_slope_gyro"]] * z[E1D] + c[IX["bend2_slope_gyro"]] * z[E2D]
@@ -151,12 +153,11 @@ class Loop:
         d[XI] = on * e
         d[N1] = z[N2]
         d[N2] = -2.0 * self.nzp * wn * z[N2] - wn * wn * z[N1] + y
-        d[H] = max(c[IX["U"]], 0.0)
         d[S] = U if t >= self.t_gust else 0.0
         return d
 
     def solve(self, t0, t1, breaks, rtol=1e-7, atol=1e-10):
-        z = np.zeros(16)
+        z = np.zeros(N_STATES)
         edges = sorted({t0, t1, *[b for b in breaks if t0 < b < t1]})
         for a, b in zip(edges[:-1], edges[1:]):  # restart at every discontinuity of the right-hand side
             solver = RK45(self.rhs, a, z, b, max_step=self.tau, rtol=rtol, atol=atol)
@@ -169,7 +170,7 @@ class Loop:
 
     def at(self, t):
         """States at the times t (after :meth:`solve`)."""
-        out = np.empty((len(t), 16))
+        out = np.empty((len(t), N_STATES))
         for k, s in enumerate(t):
             i = min(bisect.bisect_left(self.hist_t, s), len(self.hist) - 1)
             out[k] = self.hist[i](s)
@@ -216,13 +217,14 @@ def test_full_flight_with_wind_and_staging_matches_solve_ivp(flight):
 
 
 def test_wind_angle_is_the_one_written_out(flight):
-    """The simulator's recorded α_w is the wind model of this file (altitude ∫U dt, gust in
-    distance), so the agreement above tests the dynamics with the same excitation."""
+    """The simulator's recorded α_w is the wind model of this file (the trajectory's altitude and
+    flight-path angle, gust in distance), so the agreement above tests the dynamics with the same
+    excitation."""
     design_result, scen, sim, loop = flight
     step = int(round(0.01 / sim.dt))
     t = sim.t_s[::step]
     z = loop.at(t)
     U = np.array([max(loop.plant(s)[IX["U"]], loop.umin) for s in t])
-    aw = np.array([alpha_wind(zz, u, loop.wind) for zz, u in zip(z, U)])
+    aw = np.array([alpha_wind(zz, loop.plant(s), u, loop.wind) for zz, s, u in zip(z, t, U)])
     ours = sim["alpha_wind"][0][::step]
     assert np.max(np.abs(ours - aw)) < 2e-3 * np.max(np.abs(aw))
