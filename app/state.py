@@ -294,6 +294,8 @@ class ProjectState(param.Parameterized):
         if req.message is not None:
             extra = f": {table.n_instants} instants" if req.uploaded is not None else ""
             self.notify("success", req.message + extra)
+        for warning in table.warnings:
+            self.notify("warning", warning)
         return {}
 
     # ---------------------------------------------------------------------------- saving
@@ -334,7 +336,8 @@ class ProjectState(param.Parameterized):
             key = {"coefficients": stem}
         else:
             raise InputError("upload a coefficient CSV (.csv) or a zip of physical files (.zip)", source=stem)
-        self._load(LoadRequest((functools.partial(_open_database_upload, self.project, key, data, stem),),
+        previous = self.database.events if self.database is not None else ()
+        self._load(LoadRequest((functools.partial(_open_database_upload, self.project, key, data, stem, previous),),
                                self.want_stability, saved=False, message=f"database {stem} loaded",
                                uploaded=next(iter(key.values()))))
 
@@ -627,8 +630,12 @@ def _open_project_text(text, filename: str, strict_paths: bool, uploaded: dict):
     return project, table
 
 
-def _open_database_upload(project: Project, key: dict, data: bytes, stem: str):
-    """The project with an uploaded database (``key``: its ``database`` entry)."""
+def _open_database_upload(project: Project, key: dict, data: bytes, stem: str, previous_events=()):
+    """The project with an uploaded database (``key``: its ``database`` entry).
+
+    A table without flight events (a coefficient CSV usually has none) keeps the events of the
+    database it replaces, ``previous_events``, so that event-relative integrator windows still
+    resolve; the table then carries a warning that says so, shown to the user."""
     try:
         if "physical" in key:
             table = load_physical_database(files=extract_physical_zip(data, stem), source=stem)
@@ -636,4 +643,9 @@ def _open_database_upload(project: Project, key: dict, data: bytes, stem: str):
             table = load_coefficient_table((decode_text(data, stem), stem))
     except csv.Error as exc:  # the csv module's own refusals (e.g. a field past its size limit)
         raise InputError(f"not a readable CSV file: {exc}", source=stem) from None
+    if not table.events and previous_events:
+        kept = ", ".join(f"{e.name} {e.t_s:g} s" for e in previous_events)
+        table = replace(table, events=tuple(previous_events),
+                        warnings=table.warnings + (f"{stem} has no flight events: the events of the previous "
+                                                   f"database are kept ({kept})",))
     return project.updated("database", key), table
