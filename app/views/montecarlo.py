@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import panel as pn
 
-from gcs_core.montecarlo import SUGGESTED_DISPERSIONS, column_unit
+from gcs_core.montecarlo import SUGGESTED_DISPERSIONS, column_unit, select_scenario
 
 from .. import palette
 from .. import plots
@@ -144,10 +144,9 @@ class MonteCarloView(TabView):
         section = s.mc_settings()
         project = s.design_result.project
         names = [sc["name"] for sc in project.scenarios]
-        pkg = next((sc["name"] for sc in project.scenarios if "frozen_time_s" not in sc),
-                   names[0] if names else None)
-        opts = {f"default: {pkg}": None} if pkg else {}
-        opts.update({n: n for n in names})
+        pkg = select_scenario(project, None).name if names else None  # the core's default rule
+        # the default scenario is shown as chosen (a Select cannot show a None value)
+        opts = {(f"{n} (default)" if n == pkg else n): n for n in names}
         current = self.scenario.value
         self.scenario.options = opts
         if reset or self.state.loaded_version != getattr(self, "_loaded", None):
@@ -156,7 +155,7 @@ class MonteCarloView(TabView):
             self.seed.value = int(section["seed"])
             self.chunk.value = int(section["chunk_size"])
             current = section.get("scenario")
-        self.scenario.value = current if current in names else None
+        self.scenario.value = current if current in names else pkg
         disp = section["dispersions"]
         dispersions = (f"Dispersions: {describe_dispersions(disp)} — the project's `montecarlo.dispersions`."
                        if disp else
