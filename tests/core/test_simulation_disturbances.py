@@ -32,23 +32,26 @@ def sample():
 
 
 def _physical(t):
-    """T [N], l = x_cg − x_nozzle [m], I [kg·m²] at the row time t, read from the files."""
+    """T [N] (vectored), T_ax [N] (all the thrust along the body axis: ``thrust_total_n``),
+    l = x_cg − x_nozzle [m], I [kg·m²] at the row time t, read from the files."""
     prop = np.genfromtxt(DATA / "propulsion.csv", delimiter=",", names=True)
     mass = np.genfromtxt(DATA / "mass.csv", delimiter=",", names=True)
     i, j = int(np.argmin(np.abs(prop["t_s"] - t))), int(np.argmin(np.abs(mass["t_s"] - t)))
     assert prop["t_s"][i] == t and mass["t_s"][j] == t
-    return prop["thrust_n"][i], mass["x_cg_m"][j] - prop["x_nozzle_m"][i], mass["inertia_kgm2"][j]
+    return (prop["thrust_n"][i], prop["thrust_total_n"][i], mass["x_cg_m"][j] - prop["x_nozzle_m"][i],
+            mass["inertia_kgm2"][j])
 
 
 @pytest.mark.parametrize("dist, moment", [
     # the thrust tilted by ε like a nozzle deflection: side force −T·sin ε at the nozzle, arm −l
-    ({"kind": "thrust_misalignment", "angle_deg": 0.3}, lambda T, l, I: T * np.sin(np.deg2rad(0.3)) * l / I),
+    ({"kind": "thrust_misalignment", "angle_deg": 0.3}, lambda T, Tax, l, I: T * np.sin(np.deg2rad(0.3)) * l / I),
     # thrust line 1 cm toward +n: the axial force above the c.g. pitches the nose down
-    ({"kind": "thrust_misalignment", "offset_m": 0.01}, lambda T, l, I: -T * 0.01 / I),
-    # c.g. 2 cm toward +n: the thrust passes below it and pitches the nose up
-    ({"kind": "cg_offset", "offset_m": 0.02}, lambda T, l, I: T * 0.02 / I),
+    ({"kind": "thrust_misalignment", "offset_m": 0.01}, lambda T, Tax, l, I: -T * 0.01 / I),
+    # c.g. 2 cm toward +n: all the axial thrust (vectored and fixed engines) passes below it and
+    # pitches the nose up
+    ({"kind": "cg_offset", "offset_m": 0.02}, lambda T, Tax, l, I: Tax * 0.02 / I),
     ({"kind": "booster_imbalance", "fraction": 0.03, "arm_m": 0.9, "t0_s": 20.0, "t1_s": 40.0},
-     lambda T, l, I: -0.03 * T * 0.9 / I),
+     lambda T, Tax, l, I: -0.03 * T * 0.9 / I),
 ])
 @pytest.mark.parametrize("t", [30.0, 90.0])
 def test_moments_from_the_physical_inputs(sample, dist, moment, t):
@@ -72,7 +75,7 @@ def test_booster_tail_off_lag_from_the_thrust_table(sample, t):
     d = disturbance_moment(sc, db.at([t]), np.array([t]), at=lambda lag: db.at([t - lag]))[0]
     prop = np.genfromtxt(DATA / "propulsion.csv", delimiter=",", names=True)
     T = lambda s: np.interp(s, prop["t_s"], prop["thrust_n"])  # noqa: E731
-    _, _, I = _physical(t)
+    *_, I = _physical(t)
     dT = 0.5 * (T(t - 0.3) - T(t))
     assert dT > 1e3 and d == pytest.approx(-dT * 0.885 / I, rel=1e-4)
 
