@@ -3,6 +3,7 @@
 from .model import (
     ActuatorSpec,
     AnalysisSpec,
+    ModeDispersionSpec,
     NotchSpec,
     Project,
     Requirements,
@@ -17,6 +18,7 @@ from .model import (
 __all__ = [
     "ActuatorSpec",
     "AnalysisSpec",
+    "ModeDispersionSpec",
     "NotchSpec",
     "Project",
     "Requirements",

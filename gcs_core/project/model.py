@@ -29,6 +29,7 @@ __all__ = [
     "SecondOrderSpec",
     "NotchSpec",
     "AnalysisSpec",
+    "ModeDispersionSpec",
     "Requirements",
 ]
 
@@ -183,6 +184,7 @@ def _semantic_checks(data, source):
     if "rise_time_s" in req and not req["rise_time_s"][0] < req["rise_time_s"][1]:
         raise InputError("must be [t_min, t_max] with t_min < t_max", source=source,
                          key="key 'requirements.rise_time_s'")
+    _check_mode_dispersions((data.get("analysis") or {}).get("mode_dispersions", ()), source)
     notch = data.get("notch")
     if notch and notch["zeta_zero"] >= notch["zeta_pole"]:
         raise InputError("a notch needs zeta_zero < zeta_pole", source=source, key="key 'notch.zeta_zero'")
@@ -203,6 +205,48 @@ def _semantic_checks(data, source):
                              source=source, key=f"key '{k}'")
         if not frozen and not sc["t_end_s"] > sc["t_start_s"]:
             raise InputError("t_end_s must be greater than t_start_s", source=source, key=f"key '{k}.t_end_s'")
+
+
+def _mode_dispersion(i: int, d: dict) -> ModeDispersionSpec:
+    """The typed view of entry ``i`` of ``analysis.mode_dispersions`` (validated)."""
+    f = d.get("frequency_pct", 0.0)
+    lo, hi = (-float(f), float(f)) if isinstance(f, (int, float)) else (float(f[0]), float(f[1]))
+    rng = {k: tuple(float(x) for x in d.get(f"{k}_factor", (1.0, 1.0))) for k in ("damping", "slope", "gain")}
+    return ModeDispersionSpec(int(d["mode"]), (1.0 + lo / 100.0, 1.0 + hi / 100.0), index=i, **rng)
+
+
+def _check_mode_dispersions(entries, source):
+    """min ≤ max in every range, frequency above −100 %, damping factors > 0, slope and gain
+    factors ≥ 0, one entry per mode (the mode index is checked against the database by the
+    analysis, ``stability.flex_dispersion``)."""
+    seen = {}
+    for i, d in enumerate(entries):
+        k = f"analysis.mode_dispersions[{i}]"
+        if d["mode"] in seen:
+            raise InputError(f"mode {d['mode']} already has a box (entry {seen[d['mode']]}); give one entry per mode",
+                             source=source, key=f"key '{k}.mode'")
+        seen[d["mode"]] = i
+        f = d.get("frequency_pct")
+        if isinstance(f, list):
+            if not f[0] <= f[1]:
+                raise InputError(f"[min, max] = [{f[0]:g}, {f[1]:g}] has min > max", source=source,
+                                 key=f"key '{k}.frequency_pct'")
+            if not f[0] > -100.0:
+                raise InputError(f"{f[0]:g} % would put the mode at or below 0 rad/s; the smallest shift must "
+                                 "be above -100 %", source=source, key=f"key '{k}.frequency_pct'")
+        elif f is not None and not f < 100.0:
+            raise InputError(f"±{f:g} % would put the mode at or below 0 rad/s; give less than 100 %",
+                             source=source, key=f"key '{k}.frequency_pct'")
+        for name, strict in (("damping_factor", True), ("slope_factor", False), ("gain_factor", False)):
+            r = d.get(name)
+            if r is None:
+                continue
+            if not r[0] <= r[1]:
+                raise InputError(f"[min, max] = [{r[0]:g}, {r[1]:g}] has min > max", source=source,
+                                 key=f"key '{k}.{name}'")
+            if (r[0] <= 0.0) if strict else (r[0] < 0.0):
+                raise InputError(f"factor {r[0]:g} must be {'> 0' if strict else '≥ 0'} (a factor on the mode's "
+                                 f"{name.split('_')[0]})", source=source, key=f"key '{k}.{name}'")
 
 
 # --------------------------------------------------------------------------------------
@@ -245,6 +289,28 @@ class NotchSpec:
 
 
 @dataclass(frozen=True)
+class ModeDispersionSpec:
+    """The uncertainty box of one bending mode (``analysis.mode_dispersions`` entry): ``mode``
+    (1-based index in the database) and (min, max) factors on its frequency ωᵢ, damping ζᵢ, both
+    slopes σᵢ, σ'ᵢ (the rate gyro and the attitude sensor, co-located) and modal gain kᵢ; (1, 1)
+    where the entry does not disperse that parameter.  ``frequency_pct`` ±p or [lo, hi] % is
+    stored as the factors (1 + lo/100, 1 + hi/100)."""
+
+    mode: int
+    frequency: tuple[float, float] = (1.0, 1.0)
+    damping: tuple[float, float] = (1.0, 1.0)
+    slope: tuple[float, float] = (1.0, 1.0)
+    gain: tuple[float, float] = (1.0, 1.0)
+    #: the entry's index in ``analysis.mode_dispersions`` (for error messages)
+    index: int = 0
+
+    @property
+    def empty(self) -> bool:
+        """True when the box is the nominal point (every range (1, 1))."""
+        return all(r == (1.0, 1.0) for r in (self.frequency, self.damping, self.slope, self.gain))
+
+
+@dataclass(frozen=True)
 class AnalysisSpec:
     """Options of the stability analysis (``analysis`` key)."""
 
@@ -255,6 +321,7 @@ class AnalysisSpec:
     time_shifts: tuple[float, ...] = ()
     dispersions: tuple[dict, ...] = ()
     frequency_range: tuple[float, float] | None = None
+    mode_dispersions: tuple[ModeDispersionSpec, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -404,6 +471,7 @@ class Project:
             time_shifts=tuple(float(x) for x in a.get("time_shifts_s", ())),
             dispersions=tuple(a.get("dispersions", ())),
             frequency_range=(float(fr[0]), float(fr[1])) if fr else None,
+            mode_dispersions=tuple(_mode_dispersion(i, d) for i, d in enumerate(a.get("mode_dispersions", ()))),
         )
 
     @property

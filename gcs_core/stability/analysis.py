@@ -24,12 +24,13 @@ from .grid import FrequencyGrid, adaptive_grid
 from .margins import Crossings, grid_crossings, phase_margins, stability_interval
 from .charpoly import closed_loop_poles_poly, closed_loop_polynomial
 from .flex import FlexFigures, flex_classes, flex_figures, mode_poles
+from .flex_dispersion import ModeWorstCase, mode_worst_case, worst_case_columns
 from .nyquist import nyquist_unstable
 from .poles import loop_zeros, max_real_part
 from .verdict import MAX_ORDER, cross_checked_poles, required_orders
 
-__all__ = ["StabilityResult", "NicholsData", "analyze", "analyze_model", "DEFAULT_FLEX_GAIN_DB",
-           "DEFAULT_FLEX_PM_DEG"]
+__all__ = ["StabilityResult", "NicholsData", "analyze", "analyze_model", "with_mode_worst_case",
+           "DEFAULT_FLEX_GAIN_DB", "DEFAULT_FLEX_PM_DEG"]
 
 #: Flex-mode classification defaults when ``requirements`` does not give them.
 DEFAULT_FLEX_GAIN_DB = -6.0
@@ -82,7 +83,10 @@ class StabilityResult:
         instants at a lower Padé order than the largest), zeros of L (n, nx + 1) with
         zeros_valid (NaN where invalid).
     crossings : every phase and gain crossing (CrossingTable each).
-    passes : requirement name → (n,) bool; ``passed`` is True when every instant passes all.
+    mode_worst : the worst case of the flex figures over each mode's box of
+        ``analysis.mode_dispersions`` (``flex_dispersion.py``), None without one.
+    passes : requirement name → (n,) bool (``bendN_worst``: the worst case over mode N's box is
+        gain- or phase-stabilised, where the project gives that box); ``passed`` is True when every instant passes all.
     At an unstable instant the margins are still the figures of the crossings (as MATLAB's
     allmargin reports them) but every requirement fails there.
     """
@@ -123,6 +127,8 @@ class StabilityResult:
     with_zeros: bool = True
     #: instants of the limit-cycle prediction (None: all), computed on first access
     limit_cycle_instants: tuple | None = None
+    #: the worst case over the mode dispersions (``analysis.mode_dispersions``), None without them
+    mode_worst: ModeWorstCase | None = field(default=None, repr=False, compare=False)
 
     def _lazy(self, key, make):
         if key not in self.__dict__:
@@ -205,6 +211,7 @@ class StabilityResult:
             cols[f"{b}_attenuated"] = self.bend_attenuated[:, j].astype(int)
             cols[f"{b}_pm_deg"] = self.bend_pm_deg[:, j]
             cols[f"{b}_class"] = self.bend_class[:, j]
+        cols.update(worst_case_columns(self.mode_worst))
         for k, v in self.passes.items():
             cols[f"pass_{k}"] = v.astype(int)
         return pd.DataFrame(cols)
@@ -318,8 +325,26 @@ def analyze_model(model: LoopModel, requirements: Requirements | None = None, *,
     )
 
 
+def with_mode_worst_case(result: StabilityResult, project, *, frequency_range=None,
+                         grid_options: dict | None = None) -> StabilityResult:
+    """``result`` with the worst case over the project's ``analysis.mode_dispersions`` (its
+    ``mode_worst`` and the requirements ``bendN_worst``: stable and the worst class gain or phase);
+    ``result`` itself when the project gives no non-empty box."""
+    mw = mode_worst_case(result.model, project.analysis.mode_dispersions, project.requirements,
+                         nominal_stable=result.stable, frequency_range=frequency_range,
+                         grid_options=grid_options, source=project.source)
+    if mw is None:
+        return result
+    passes = {k: v for k, v in result.passes.items() if k != "all"}
+    for j in np.flatnonzero(mw.dispersed):
+        passes[f"bend{j + 1}_worst"] = result.stable & np.isin(mw.cls[:, j], ("gain", "phase"))
+    passes["all"] = np.logical_and.reduce(list(passes.values()))
+    return replace(result, mode_worst=mw, passes=passes)
+
+
 def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = None, zeros: bool = True,
-            limit_cycle_instants=None, grid_options: dict | None = None) -> StabilityResult:
+            limit_cycle_instants=None, grid_options: dict | None = None,
+            mode_dispersions: bool = True) -> StabilityResult:
     """GCS step 3 on a :class:`~gcs_core.pipeline.DesignResult`, at every schedule instant.
 
     ``time_shift_s`` [s] runs the vehicle Δt ahead of the flight software (gains, integrator
@@ -328,8 +353,14 @@ def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = No
     ``limit_cycle_instants``: indices of the instants where limit cycles are predicted
     (default: every instant).  The frequency range is ``analysis.frequency_range_rad_s`` when
     the project gives it, else automatic (``grid.feature_band``).
+    ``mode_dispersions`` (default True) adds the worst case over ``analysis.mode_dispersions``
+    (:func:`with_mode_worst_case`; about one nominal analysis per box sample and mode).
     """
     model = loop_model_from_design(design_result, time_shift_s=time_shift_s, scale=scale)
     project = design_result.project
-    return analyze_model(model, project.requirements, zeros=zeros, limit_cycle_instants=limit_cycle_instants,
-                         frequency_range=project.analysis.frequency_range, grid_options=grid_options)
+    result = analyze_model(model, project.requirements, zeros=zeros, limit_cycle_instants=limit_cycle_instants,
+                           frequency_range=project.analysis.frequency_range, grid_options=grid_options)
+    if not mode_dispersions:
+        return result
+    return with_mode_worst_case(result, project, frequency_range=project.analysis.frequency_range,
+                                grid_options=grid_options)
