@@ -170,8 +170,8 @@ def test_nominal_figures_do_not_change_with_a_box_or_without_one(pitch):
     st = analyze(design(base.updated("analysis.mode_dispersions", SAMPLE_BOX)), zeros=False, limit_cycle_instants=[])
     df = st.to_pandas()
     new = [c for c in df.columns if c not in ref.columns]
-    assert new == [f"bend{j}_worst_{x}" for j in (1, 2) for x in ("peak_db", "peak_corner", "pm_deg", "class", "corner")] \
-        + ["pass_bend1_worst", "pass_bend2_worst"]
+    figures = ("peak_db", "peak_corner", "pm_deg", "class", "corner")
+    assert new == [f"bend{j}_worst_{x}" for j in (1, 2) for x in figures] + ["pass_bend1_worst", "pass_bend2_worst"]
     nominal = [c for c in ref.columns if c != "pass_all"]
     assert df[nominal].equals(ref[nominal])
     assert np.all(df["pass_all"] <= ref["pass_all"])
