@@ -106,7 +106,10 @@ class StabilityView(TabView):
         # --- margins against time
         self.src_m = plots.source("stab_margins", t=[], gm_low=[], gm_high=[], pm=[], dm=[])
         self.src_flex = plots.source("stab_flex", t=[])
-        self.src_fail = {k: plots.source(f"stab_fail_{k}", t=[], y=[]) for k in ("gm_low", "gm_high", "pm", "flex")}
+        #: the worst case over each mode's box (analysis.mode_dispersions): lo{j} nominal, hi{j} worst peak
+        self.src_flex_worst = plots.source("stab_flex_worst", t=[])
+        self.src_fail = {k: plots.source(f"stab_fail_{k}", t=[], y=[])
+                         for k in ("gm_low", "gm_high", "pm", "flex", "flex_worst")}
         self.src_band = {k: plots.source(f"stab_band_{k}", y0=[], y1=[]) for k in ("gm", "pm", "flex")}
         self.src_events = plots.source("stab_events", x=[], name=[], kind=[], label=[])
         self.src_sel_t = plots.source("stab_selected_time", x=[], name=[])
@@ -128,6 +131,7 @@ class StabilityView(TabView):
             f.scatter("t", "y", source=self.src_fail[k], color=palette.FAIL, size=4, **kw)
         self.ff = ff
         self._flex_renderers = []
+        self._flex_worst_renderers = []
         for f in (fg, fp):
             f.y_range = DataRange1d(renderers=[r for r in f.renderers if r.glyph.__class__.__name__ == "Line"],
                                     range_padding=0.1)
@@ -231,7 +235,9 @@ class StabilityView(TabView):
         for j in range(n + 1, len(self._flex_renderers) + 1):
             data[f"m{j}"] = np.full(t.size, np.nan)
         self.src_flex.data = data
-        peaks = st.bend_peak_db[np.isfinite(st.bend_peak_db)]
+        worst = self._update_flex_worst(st)
+        peaks = np.concatenate([st.bend_peak_db.ravel(), worst])
+        peaks = peaks[np.isfinite(peaks)]
         if peaks.size:
             lo = min(float(peaks.min()), fl if fl is not None else 0.0) - 5
             hi = max(float(peaks.max()), fl if fl is not None else 0.0) + 5
@@ -244,8 +250,10 @@ class StabilityView(TabView):
                    '<b style="color:#D62728">FAIL</b> ' + "; ".join(
             f"<b>{html_text(k)}</b> fails at {v.size} instant(s)" for k, v in fails.items()))
         self.verdict.object = f"{verdict} — {html_text(st.summary().split(';')[0])}"
+        box = ("; shaded band from each mode's nominal peak to its worst case over analysis.mode_dispersions, "
+               "red triangles where that worst case fails" if st.mode_worst is not None else "")
         self.margin_note.object = (f"Requirement bands shaded red (gm ≥ {gm_req:g} dB, |pm| ≥ {pm_req or 0:g}°, "
-                                   f"flex peak ≤ {fl:g} dB for gain stabilisation); red dots: failing instants; "
+                                   f"flex peak ≤ {fl:g} dB for gain stabilisation); red dots: failing instants{box}; "
                                    f"infinite margins drawn at {MARGIN_CEILING_DB:g} dB / {MARGIN_CEILING_DEG:g}°. "
                                    "Tap a plot to select an instant.")
         t_design = float(design_result.lq.t_design_s)
@@ -263,6 +271,53 @@ class StabilityView(TabView):
         self.src_nic_design.data = {"phase": ph, "gain": g, "omega": w}
         self.src_zone.data = plots.nichols_exclusion_zones(self.state.project.requirements)
         self._update_selected()
+
+    def _update_flex_worst(self, st: StabilityResult) -> np.ndarray:
+        """The worst-case bands of the flex view (one per mode with a box); returns the worst peaks."""
+        t, n, mw = st.t_s, st.n_modes, st.mode_worst
+        data = {"t": t}
+        fails_t, fails_y, shown = [], [], []
+        for j in range(n):
+            has = mw is not None and j < mw.n_modes and bool(mw.dispersed[j])
+            hi = np.where(np.isfinite(mw.peak_db[:, j]), mw.peak_db[:, j], np.nan) if has else np.full(t.size, np.nan)
+            data[f"lo{j + 1}"] = np.where(np.isfinite(st.bend_peak_db[:, j]), st.bend_peak_db[:, j], np.nan)
+            data[f"hi{j + 1}"] = hi
+            data[f"k{j + 1}"] = list(mw.cls[:, j]) if has else [""] * t.size
+            data[f"c{j + 1}"] = list(mw.corner[:, j]) if has else [""] * t.size
+            data[f"pc{j + 1}"] = list(mw.peak_corner[:, j]) if has else [""] * t.size
+            shown.append(has)
+            if has:
+                bad = ~st.passes.get(f"bend{j + 1}_worst", np.ones(t.size, bool))
+                fails_t += list(t[bad])
+                fails_y += list(hi[bad])
+        if any(shown) and not self._flex_worst_renderers:
+            self.ff.scatter("t", "y", source=self.src_fail["flex_worst"], marker="triangle", size=6, fill_alpha=0,
+                            line_color=palette.FAIL, legend_label="worst case fails")
+        for j in range(len(self._flex_worst_renderers) + 1, (n if any(shown) else 0) + 1):
+            self.src_flex_worst.data = {k: [] for k in data}
+            color = palette.bend_color(j)
+            band = self.ff.varea("t", f"lo{j}", f"hi{j}", source=self.src_flex_worst, fill_color=color,
+                                 fill_alpha=0.18)
+            edge = plots.line(self.ff, self.src_flex_worst, "t", f"hi{j}", f"bend{j}", width=1.0, dash="dashed",
+                              color=color)
+            plots.hover(self.ff, [edge], [("t", "@t{0.0} s"), (f"mode {j} worst peak", f"@hi{j}{{0.0}} dB"),
+                                          ("at", f"@pc{j}"), ("worst class", f"@k{j}"), ("given by", f"@c{j}")])
+            # one legend entry per mode: its line, band and worst-case edge hide together
+            for item in self.ff.legend[0].items:
+                if getattr(item.label, "value", None) == f"mode {j}":
+                    item.renderers = [*item.renderers, band, edge]
+            self._flex_worst_renderers.append((band, edge))
+            plots.finish_legend(self.ff, "top_right")
+        for j in range(n + 1, len(self._flex_worst_renderers) + 1):  # modes of an earlier, larger database
+            for key in ("lo", "hi"):
+                data[f"{key}{j}"] = np.full(t.size, np.nan)
+            for key in ("k", "c", "pc"):
+                data[f"{key}{j}"] = [""] * t.size
+        for j, (band, edge) in enumerate(self._flex_worst_renderers):
+            band.visible = edge.visible = j < n and shown[j]
+        self.src_flex_worst.data = data
+        self.src_fail["flex_worst"].data = {"t": fails_t, "y": fails_y}
+        return np.array([], float) if mw is None else mw.peak_db[:, mw.dispersed].ravel()
 
     def _fit_nichols(self, ph, g):
         ok = np.isfinite(ph) & np.isfinite(g) & (g > -60) & (g < 60)

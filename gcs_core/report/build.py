@@ -18,8 +18,8 @@ from ..model.loop import format_instants
 from ..simulation import scenario_performance, simulate
 from ..stability import StabilityResult, analyze
 
-from .figures import (event_gain_table, event_instants, gain_figures, margin_figures, nichols_figure,
-                      pole_zero_figure)
+from .figures import (event_gain_table, event_instants, flex_figure, gain_figures, margin_figures,
+                      nichols_figure, pole_zero_figure)
 from .model import (
     STATUS_FAIL,
     STATUS_NOT_COMPUTED,
@@ -277,15 +277,61 @@ def stability_checks(stab) -> list[Check]:
             checks.append(Check(f"stability: {key}", status, f"min {_margin_text(key, v)} at {fmt_time(t)}" + failing,
                                 f"≥ {_margin_text(key, req[key])}"))
         elif key.startswith("bend"):
-            j = int(key[4:]) - 1
-            cls, counts = np.unique(np.asarray(stab.bend_class)[:, j], return_counts=True)
+            worst = key.endswith("_worst")
+            j = int(key[4:].removesuffix("_worst")) - 1
+            classes = stab.mode_worst.cls if worst else stab.bend_class
+            cls, counts = np.unique(np.asarray(classes)[:, j], return_counts=True)
             value = ", ".join(f"{c}: {k}" for c, k in zip(cls, counts)) + " instants"
-            checks.append(Check(f"stability: bending mode {j + 1} stabilised", status, value + failing,
+            name = (f"stability: bending mode {j + 1} stabilised over its box (analysis.mode_dispersions)" if worst
+                    else f"stability: bending mode {j + 1} stabilised")
+            checks.append(Check(name, status, value + failing,
                                 f"gain (peak ≤ {fmt(req['flex_gain_db'])} dB) or phase (|PM| ≥ "
                                 f"{fmt(req['flex_pm_deg'])}°) stabilised"))
         else:
             checks.append(Check(f"stability: {key}", status, failing.lstrip("; ")))
     return checks
+
+
+def _class_counts(classes) -> str:
+    cls, counts = np.unique(np.asarray(classes), return_counts=True)
+    return ", ".join(f"{c} {k}" for c, k in zip(cls, counts))
+
+
+def flex_section(design_result, stab) -> Section:
+    """The bending modes: the peak figure against time (with the worst case over each mode's box of
+    ``analysis.mode_dispersions`` as a band) and a table of the nominal and worst-case classes."""
+    from ..stability.flex_dispersion import describe_box
+
+    mw = stab.mode_worst
+    boxes = {s.mode: s for s in design_result.project.analysis.mode_dispersions}
+    rows, hl = [], []
+    for j in range(stab.n_modes):
+        nom_fail = int(np.sum(~np.asarray(stab.passes.get(f"bend{j + 1}", np.ones(stab.n, bool)))))
+        row = [f"{j + 1}", _class_counts(stab.bend_class[:, j]), str(nom_fail)]
+        if mw is not None and j < mw.n_modes and mw.dispersed[j]:
+            w_fail = int(np.sum(~np.asarray(stab.passes[f"bend{j + 1}_worst"])))
+            i = int(np.argmax(mw.peak_db[:, j]))
+            row += [describe_box(boxes[j + 1]), _class_counts(mw.cls[:, j]), str(w_fail),
+                    f"{fmt(mw.peak_db[i, j])} dB at {fmt_time(stab.t_s[i])} ({mw.peak_corner[i, j]})"]
+            failing = nom_fail or w_fail
+        else:
+            row += ["–", "–", "–", "–"]
+            failing = nom_fail
+        if failing:
+            hl.append(len(rows))
+        rows.append(tuple(row))
+    table = Table("Bending modes: nominal classes and the worst case over each mode's box",
+                  ("mode", "nominal classes [instants]", "failing", "box (analysis.mode_dispersions)",
+                   "worst-case classes [instants]", "failing", "highest worst-case peak"),
+                  tuple(rows), highlight=tuple(hl),
+                  note="Class gain: peak ≤ flex_gain_db; phase: the region above it keeps the phase flex_pm_deg "
+                       "from −180°; the worst case of an instant is its most severe class over the box's samples "
+                       "(docs/stability.md § mode dispersions).")
+    text = ("Each mode's box is sampled at its vertices, face centres, centre, 7 interior points and the nominal "
+            "point, the other modes nominal; the flight software (gains, notch) stays nominal."
+            if mw is not None else "The project gives no analysis.mode_dispersions: nominal figures only.")
+    return Section("stability-flex", "Bending modes", paragraphs=(text,), tables=(table,),
+                   figures=(flex_figure(design_result, stab),))
 
 
 def stability_section(design_result, stab):
@@ -332,6 +378,8 @@ def stability_section(design_result, stab):
                                    "stable" if c.stable else "unstable") for c in shown),
                             note=f"{len(shown)} of the {len(lc)} limit cycles predicted over the flight "
                                  "(those at the event instants)."))
+    if stab.n_modes:
+        subsections.insert(0, flex_section(design_result, stab))
     section = Section("stability", "Stability", paragraphs=(
         "Detailed loop (paper Fig. 1) at every schedule instant, delay as Padé for the poles and exact for "
         "the frequency response.  " + stab.summary() + ".",), tables=tuple(tables),

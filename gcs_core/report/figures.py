@@ -136,6 +136,50 @@ def margin_figures(design_result, stab) -> tuple[Figure, ...]:
     return tuple(figs)
 
 
+#: Lowest flex peak drawn [dB] (a mode far below the requirement is out of the plot).
+FLEX_FLOOR_DB = -60.0
+
+
+def flex_figure(design_result, stab) -> Figure:
+    """The flex-mode figures against time: each mode's peak |L| [dB] (``bendN_peak_db``), shaded up to
+    its worst case over the box of ``analysis.mode_dispersions`` where the project gives one, with the
+    gain-stabilisation level; circles where the worst case fails."""
+    bands, lines = time_context(design_result)
+    req = stab.requirements.get("flex_gain_db")
+    if req is not None:
+        lines = lines + (RefLine("y", req, f"gain-stabilised ≤ {fmt(req)} dB"),)
+    mw = stab.mode_worst
+    series, values = [], []
+    for j in range(stab.n_modes):
+        y = _finite_or_nan(stab.bend_peak_db[:, j])
+        series.append(Series(f"mode {j + 1}", stab.t_s, y, color_index=j))
+        values.append(y)
+        if mw is not None and j < mw.n_modes and mw.dispersed[j]:
+            w = _finite_or_nan(mw.peak_db[:, j])
+            series.append(Series(f"mode {j + 1}: worst case over its box", stab.t_s, y, kind="band", y2=w,
+                                 color_index=j))
+            bad = ~np.asarray(stab.passes.get(f"bend{j + 1}_worst", np.ones(stab.n, bool)), bool)
+            if np.any(bad):
+                series.append(Series(f"mode {j + 1}: worst case fails", stab.t_s[bad], w[bad], kind="marker",
+                                     marker="o", color_index=j))
+            values.append(w)
+    v = np.concatenate(values) if values else np.array([])
+    v = v[np.isfinite(v)]
+    y_range = None
+    if v.size:
+        lo = max(min(float(v.min()), req if req is not None else 0.0) - 5.0, FLEX_FLOOR_DB)
+        y_range = (lo, max(float(v.max()), req if req is not None else 0.0) + 5.0)
+    caption = ("Peak open-loop gain of each bending mode in its band (the interior resonance peak, or |L(jωᵢ)| "
+               "where the mode is attenuated).")
+    if mw is not None:
+        caption += ("  Shaded: from the nominal peak up to the highest peak over the mode's box of "
+                    "analysis.mode_dispersions (its vertices, face centres, centre and 7 interior points); "
+                    "circles: instants where the worst case over the box is neither gain- nor phase-stabilised.")
+    return Figure(id="flex_peaks", title="Bending modes: peak open-loop gain against flight time",
+                  x_label="flight time [s]", y_label="peak |L| [dB]", series=tuple(series), bands=bands,
+                  lines=lines, caption=caption, height=0.32, y_range=y_range)
+
+
 def nichols_figure(stab, label: str, t_s: float) -> Figure:
     """Nichols chart (phase [deg] → gain [dB]) of the instant nearest ``t_s``, critical points marked."""
     nd = stab.nichols()

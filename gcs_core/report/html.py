@@ -126,9 +126,11 @@ def _bokeh_figure(fig: Figure):
     for i, s in enumerate(fig.series):
         if s.x.size == 0:
             continue
-        color = _PALETTE[i % len(_PALETTE)]
+        color = _PALETTE[(i if s.color_index is None else s.color_index) % len(_PALETTE)]
         common = dict(color=color, legend_label=s.label)
-        if s.kind == "marker":
+        if s.kind == "band":
+            p.varea(x=s.x, y1=s.y, y2=s.y2, fill_color=color, fill_alpha=0.2, legend_label=s.label)
+        elif s.kind == "marker":
             p.scatter(s.x, s.y, marker=_MARKERS.get(s.marker, "circle"), size=9,
                       fill_alpha=0 if s.marker == "o" else 1, line_width=1.5, **common)
         elif s.kind == "bar":

@@ -72,9 +72,12 @@ def _ro(a) -> np.ndarray:
 class Series:
     """One plotted series: ``x`` and ``y`` arrays (already in display units).
 
-    ``kind`` is ``"line"``, ``"step"`` (held value, e.g. flags), ``"marker"`` or ``"bar"``
-    (a histogram: ``x`` the bin centres, ``y`` the counts, ``width`` the bin width in x units);
+    ``kind`` is ``"line"``, ``"step"`` (held value, e.g. flags), ``"marker"``, ``"bar"``
+    (a histogram: ``x`` the bin centres, ``y`` the counts, ``width`` the bin width in x units) or
+    ``"band"`` (shaded between ``y`` and ``y2``);
     ``marker`` is ``"x"``, ``"o"`` or ``"+"`` for marker series (``"x"`` poles, ``"o"`` zeros).
+    ``color_index`` picks the palette colour (default: the series' position), so that a band can
+    share the colour of its line.
     """
 
     label: str
@@ -84,6 +87,8 @@ class Series:
     marker: str = "o"
     dashed: bool = False
     width: float = 0.0  # bar width (kind "bar") in x units
+    y2: np.ndarray | None = None  # the other edge of a band (kind "band")
+    color_index: int | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "x", _ro(self.x))
@@ -91,6 +96,10 @@ class Series:
         if self.x.shape != self.y.shape:
             raise ValueError(f"series '{self.label}': x and y differ in length "
                              f"({self.x.size} and {self.y.size})")
+        if self.kind == "band":
+            if self.y2 is None or np.shape(self.y2) != self.y.shape:
+                raise ValueError(f"series '{self.label}': a band needs y2 of the length of y")
+            object.__setattr__(self, "y2", _ro(self.y2))
 
 
 @dataclass(frozen=True)

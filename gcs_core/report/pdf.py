@@ -66,9 +66,11 @@ def _draw(ax, fig: Figure):
     for i, s in enumerate(fig.series):
         if s.x.size == 0:
             continue
-        color = _PALETTE[i % len(_PALETTE)]
+        color = _PALETTE[(i if s.color_index is None else s.color_index) % len(_PALETTE)]
         label = _mpl(s.label)
-        if s.kind == "marker":
+        if s.kind == "band":
+            ax.fill_between(s.x, s.y, s.y2, color=color, alpha=0.2, linewidth=0, label=label)
+        elif s.kind == "marker":
             m = {"x": "x", "o": "o", "+": "+"}.get(s.marker, "o")
             size = 9 if m == "+" else (5 if s.x.size <= 40 else 3)
             ax.plot(s.x, s.y, linestyle="none", marker=m, markersize=size, color=color, label=label,

@@ -39,8 +39,8 @@ import numpy as np
 from ..errors import InputError
 from ..project import ModeDispersionSpec
 
-__all__ = ["ModeWorstCase", "box_samples", "dispersed_models", "mode_worst_case", "worst_case_columns",
-           "CLASS_SEVERITY", "LATTICE"]
+__all__ = ["ModeWorstCase", "box_samples", "describe_box", "dispersed_models", "mode_worst_case",
+           "worst_case_columns", "CLASS_SEVERITY", "LATTICE"]
 
 #: Severity of a flex class, for the worst case (higher is worse).
 CLASS_SEVERITY = {"gain": 0, "phase": 1, "insufficient": 2, "unstable": 3}
@@ -106,6 +106,18 @@ def box_samples(spec: ModeDispersionSpec) -> tuple[np.ndarray, tuple[str, ...]]:
                 parts.append(f"{name} ×{c:.3g}")
         labels.append("nominal" if np.isnan(u[k, 0]) else f"{_kind(u[k, dispersed])}: " + ", ".join(parts))
     return np.array(out, float), tuple(labels)
+
+
+def describe_box(spec: ModeDispersionSpec) -> str:
+    """One line: ``"ω −10 … +10 %, ζ ×0.5 … 1.5, slope ×0.9 … 1.1"`` (dispersed parameters only)."""
+    parts = []
+    f = spec.frequency
+    if f[1] > f[0]:
+        parts.append(f"ω {100 * (f[0] - 1):+.3g} … {100 * (f[1] - 1):+.3g} %")
+    for name, r in (("ζ", spec.damping), ("slope", spec.slope), ("gain", spec.gain)):
+        if r[1] > r[0]:
+            parts.append(f"{name} ×{r[0]:.3g} … {r[1]:.3g}")
+    return ", ".join(parts) or "nominal"
 
 
 def dispersed_models(model, mode: int, factors: np.ndarray):
