@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import panel as pn
 from bokeh.events import Tap
-from bokeh.models import ColorBar, DataRange1d, LinearColorMapper, Range1d
+from bokeh.models import ColorBar, DataRange1d, HoverTool, LinearColorMapper, Range1d
 
 from gcs_core.stability import NicholsData, StabilityResult, root_locus
 
@@ -106,8 +106,9 @@ class StabilityView(TabView):
         # --- margins against time
         self.src_m = plots.source("stab_margins", t=[], gm_low=[], gm_high=[], pm=[], dm=[])
         self.src_flex = plots.source("stab_flex", t=[])
-        #: the worst case over each mode's box (analysis.mode_dispersions): lo{j} nominal, hi{j} worst peak
-        self.src_flex_worst = plots.source("stab_flex_worst", t=[])
+        #: the worst case over each mode's box (analysis.mode_dispersions), one source per mode (made on
+        #: first use): lo nominal peak, hi worst peak [dB], k worst class, c its sample, pc the peak's sample
+        self.src_flex_worst: list = []
         self.src_fail = {k: plots.source(f"stab_fail_{k}", t=[], y=[])
                          for k in ("gm_low", "gm_high", "pm", "flex", "flex_worst")}
         self.src_band = {k: plots.source(f"stab_band_{k}", y0=[], y1=[]) for k in ("gm", "pm", "flex")}
@@ -129,6 +130,10 @@ class StabilityView(TabView):
         for f, k in ((fg, "gm_low"), (fg, "gm_high"), (fp, "pm"), (ff, "flex")):
             kw = {"legend_label": "failing instant"} if k in ("gm_low", "pm", "flex") else {}
             f.scatter("t", "y", source=self.src_fail[k], color=palette.FAIL, size=4, **kw)
+        # made with the figure: a tool added to a figure already in the browser breaks its toolbar and legend
+        self._flex_hover = HoverTool(renderers=[], tooltips=[("t", "@t{0.0} s"), ("worst peak", "@hi{0.0} dB"),
+                                                             ("at", "@pc"), ("worst class", "@k"), ("given by", "@c")])
+        ff.add_tools(self._flex_hover)
         self.ff = ff
         self._flex_renderers = []
         self._flex_worst_renderers = []
@@ -275,47 +280,37 @@ class StabilityView(TabView):
     def _update_flex_worst(self, st: StabilityResult) -> np.ndarray:
         """The worst-case bands of the flex view (one per mode with a box); returns the worst peaks."""
         t, n, mw = st.t_s, st.n_modes, st.mode_worst
-        data = {"t": t}
-        fails_t, fails_y, shown = [], [], []
+        fails_t, fails_y, datas = [], [], []
         for j in range(n):
-            has = mw is not None and j < mw.n_modes and bool(mw.dispersed[j])
-            hi = np.where(np.isfinite(mw.peak_db[:, j]), mw.peak_db[:, j], np.nan) if has else np.full(t.size, np.nan)
-            data[f"lo{j + 1}"] = np.where(np.isfinite(st.bend_peak_db[:, j]), st.bend_peak_db[:, j], np.nan)
-            data[f"hi{j + 1}"] = hi
-            data[f"k{j + 1}"] = list(mw.cls[:, j]) if has else [""] * t.size
-            data[f"c{j + 1}"] = list(mw.corner[:, j]) if has else [""] * t.size
-            data[f"pc{j + 1}"] = list(mw.peak_corner[:, j]) if has else [""] * t.size
-            shown.append(has)
-            if has:
-                bad = ~st.passes.get(f"bend{j + 1}_worst", np.ones(t.size, bool))
-                fails_t += list(t[bad])
-                fails_y += list(hi[bad])
-        if any(shown) and not self._flex_worst_renderers:
+            if mw is None or j >= mw.n_modes or not mw.dispersed[j]:
+                datas.append(None)
+                continue
+            hi = np.where(np.isfinite(mw.peak_db[:, j]), mw.peak_db[:, j], np.nan)
+            lo = np.where(np.isfinite(st.bend_peak_db[:, j]), st.bend_peak_db[:, j], np.nan)
+            datas.append({"t": t, "lo": lo, "hi": hi, "k": list(mw.cls[:, j]), "c": list(mw.corner[:, j]),
+                          "pc": list(mw.peak_corner[:, j])})
+            bad = ~st.passes.get(f"bend{j + 1}_worst", np.ones(t.size, bool))
+            fails_t += list(t[bad])
+            fails_y += list(hi[bad])
+        if any(d is not None for d in datas) and not self._flex_worst_renderers:
             self.ff.scatter("t", "y", source=self.src_fail["flex_worst"], marker="triangle", size=6, fill_alpha=0,
                             line_color=palette.FAIL, legend_label="worst case fails")
-        for j in range(len(self._flex_worst_renderers) + 1, (n if any(shown) else 0) + 1):
-            self.src_flex_worst.data = {k: [] for k in data}
+        for j in range(len(self._flex_worst_renderers) + 1, (n if any(d is not None for d in datas) else 0) + 1):
+            src = plots.source(f"stab_flex_worst_{j}", t=[], lo=[], hi=[], k=[], c=[], pc=[])
             color = palette.bend_color(j)
-            band = self.ff.varea("t", f"lo{j}", f"hi{j}", source=self.src_flex_worst, fill_color=color,
-                                 fill_alpha=0.18)
-            edge = plots.line(self.ff, self.src_flex_worst, "t", f"hi{j}", f"bend{j}", width=1.0, dash="dashed",
-                              color=color)
-            plots.hover(self.ff, [edge], [("t", "@t{0.0} s"), (f"mode {j} worst peak", f"@hi{j}{{0.0}} dB"),
-                                          ("at", f"@pc{j}"), ("worst class", f"@k{j}"), ("given by", f"@c{j}")])
+            band = self.ff.varea("t", "lo", "hi", source=src, fill_color=color, fill_alpha=0.18)
+            edge = plots.line(self.ff, src, "t", "hi", f"bend{j}", width=1.0, dash="dashed", color=color)
             # one legend entry per mode: its line, band and worst-case edge hide together
             for item in self.ff.legend[0].items:
                 if getattr(item.label, "value", None) == f"mode {j}":
                     item.renderers = [*item.renderers, band, edge]
+            self._flex_hover.renderers = [*self._flex_hover.renderers, edge]
+            self.src_flex_worst.append(src)
             self._flex_worst_renderers.append((band, edge))
-            plots.finish_legend(self.ff, "top_right")
-        for j in range(n + 1, len(self._flex_worst_renderers) + 1):  # modes of an earlier, larger database
-            for key in ("lo", "hi"):
-                data[f"{key}{j}"] = np.full(t.size, np.nan)
-            for key in ("k", "c", "pc"):
-                data[f"{key}{j}"] = [""] * t.size
-        for j, (band, edge) in enumerate(self._flex_worst_renderers):
-            band.visible = edge.visible = j < n and shown[j]
-        self.src_flex_worst.data = data
+        empty = {"t": [], "lo": [], "hi": [], "k": [], "c": [], "pc": []}
+        for j, src in enumerate(self.src_flex_worst):
+            d = datas[j] if j < n else None
+            src.data = d if d is not None else empty
         self.src_fail["flex_worst"].data = {"t": fails_t, "y": fails_y}
         return np.array([], float) if mw is None else mw.peak_db[:, mw.dispersed].ravel()
 
