@@ -42,6 +42,23 @@ def make_model(Ma, Mb, KP, KI, KD, *, integrator_on=None, plant="simplified", Mq
         rate_gyro=None if gyro is None else SecondOrderSpec(*gyro), pade_order=pade_order)
 
 
+def block_loop_response(w, *, Ma, Mb, KP, KI, KD, gyro, actuator, mode, notch=None):
+    """Test oracle: L(jω) of the simplified loop broken at the actuator input, written out from the
+    block transfer functions (plant −Mβ/(s² − Mα), one bending mode seen by the rate gyro only,
+    actuator ``(omega, zeta, delay)`` with its exact delay, rate gyro ``(omega, zeta)``, notch
+    ``(omega, zeta_zero, zeta_pole)`` or None); ``mode`` = (omega, zeta, gain, slope_gyro)."""
+    s = 1j * np.asarray(w, float)
+    wb, zb, k, slope_gyro = mode
+    theta = -Mb / (s * s - Ma)
+    eta = k / (s * s + 2 * zb * wb * s + wb * wb)
+    rate = s * theta + slope_gyro * s * eta
+    g = gyro[0] ** 2 / (s * s + 2 * gyro[1] * gyro[0] * s + gyro[0] ** 2)
+    a = actuator[0] ** 2 / (s * s + 2 * actuator[1] * actuator[0] * s + actuator[0] ** 2) * np.exp(-s * actuator[2])
+    n = 1.0 if notch is None else ((s * s + 2 * notch[1] * notch[0] * s + notch[0] ** 2)
+                                   / (s * s + 2 * notch[2] * notch[0] * s + notch[0] ** 2))
+    return n * a * ((KP + KI / s) * theta + KD * g * rate)
+
+
 def control_ss(ol, i):
     """python-control ss of instant i of a StackedSS (test oracle only)."""
     import control

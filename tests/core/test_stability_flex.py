@@ -13,7 +13,7 @@ from gcs_core.project import Requirements
 from gcs_core.stability import analyze_model
 from gcs_core.stability.flex import mode_bands
 
-from stability_helpers import make_model
+from stability_helpers import block_loop_response, make_model
 
 MA, MB, KP, KI, KD = 0.5, -4.0, 1.5, 0.3, 0.5
 GYRO = (300.0, 0.7)
@@ -22,15 +22,8 @@ WB, ZB = 40.0, 0.01
 
 def _L(w, tau, k, slope_gyro, notch=None, act=(150.0, 0.7)):
     """L(jω) of the loop broken at the actuator input, from the block transfer functions."""
-    s = 1j * np.asarray(w, float)
-    theta = -MB / (s * s - MA)
-    eta = k / (s * s + 2 * ZB * WB * s + WB * WB)
-    rate = s * theta + slope_gyro * s * eta
-    gyro = GYRO[0] ** 2 / (s * s + 2 * GYRO[1] * GYRO[0] * s + GYRO[0] ** 2)
-    act_tf = act[0] ** 2 / (s * s + 2 * act[1] * act[0] * s + act[0] ** 2) * np.exp(-s * tau)
-    n = 1.0 if notch is None else ((s * s + 2 * notch[1] * notch[0] * s + notch[0] ** 2)
-                                   / (s * s + 2 * notch[2] * notch[0] * s + notch[0] ** 2))
-    return n * act_tf * ((KP + KI / s) * theta + KD * gyro * rate)
+    return block_loop_response(w, Ma=MA, Mb=MB, KP=KP, KI=KI, KD=KD, gyro=GYRO, actuator=(*act, tau),
+                               mode=(WB, ZB, k, slope_gyro), notch=notch)
 
 
 def _oracle(tau, k, slope_gyro, notch, gain_db, pm_deg):

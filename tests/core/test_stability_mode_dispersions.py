@@ -20,7 +20,7 @@ from gcs_core.stability import analyze, run_robustness
 from gcs_core.stability.flex_dispersion import box_samples, mode_worst_case
 from gcs_core.stability.robustness import RobustnessCase
 
-from stability_helpers import make_model
+from stability_helpers import block_loop_response, make_model
 
 MA, MB, KI = 0.5, -4.0, 0.3
 KP = np.array([1.2, 1.5, 1.8])  # three instants, so that the stacking of the samples is checked
@@ -31,17 +31,10 @@ REQ = Requirements(flex_gain_db=-6.0, flex_pm_deg=30.0)
 
 
 def _L(w, i, wb, zb, k, sg, tau, notch=None):
-    """L(jω) at instant i (gains KP[i], KD[i]) of the loop broken at the actuator input, with the
-    mode (wb, zb, gain k, gyro slope sg, no attitude slope); ``w`` any shape."""
-    s = 1j * np.asarray(w, float)
-    theta = -MB / (s * s - MA)
-    eta = k / (s * s + 2 * zb * wb * s + wb * wb)
-    rate = s * theta + sg * s * eta
-    gyro = GYRO[0] ** 2 / (s * s + 2 * GYRO[1] * GYRO[0] * s + GYRO[0] ** 2)
-    act = ACT[0] ** 2 / (s * s + 2 * ACT[1] * ACT[0] * s + ACT[0] ** 2) * np.exp(-s * tau)
-    n = 1.0 if notch is None else ((s * s + 2 * notch[1] * notch[0] * s + notch[0] ** 2)
-                                   / (s * s + 2 * notch[2] * notch[0] * s + notch[0] ** 2))
-    return n * act * ((KP[i] + KI / s) * theta + KD[i] * gyro * rate)
+    """L(jω) at instant i (gains KP[i], KD[i]) with the mode (wb, zb, gain k, gyro slope sg), from
+    the block transfer functions (``stability_helpers.block_loop_response``); ``w`` any shape."""
+    return block_loop_response(w, Ma=MA, Mb=MB, KP=KP[i], KI=KI, KD=KD[i], gyro=GYRO, actuator=(*ACT, tau),
+                               mode=(wb, zb, k, sg), notch=notch)
 
 
 def _peak_db(i, wb, zb, k, sg, tau, notch=None, m=20_001):
