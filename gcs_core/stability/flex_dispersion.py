@@ -47,7 +47,7 @@ CLASS_SEVERITY = {"gain": 0, "phase": 1, "insufficient": 2, "unstable": 3}
 #: The interior points: the rank-1 lattice of 7 points with generator (1, 2, 4) (module doc).
 LATTICE = (np.outer(np.arange(7), (1, 2, 4)) % 7 + 0.5) / 7.0
 #: Largest number of stacked instants (instants × samples) per batch of the analysis.
-BATCH_INSTANTS = 4096
+BATCH_INSTANTS = 2048
 
 
 def _unit_points() -> np.ndarray:
