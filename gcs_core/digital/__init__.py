@@ -14,7 +14,8 @@ analysis and the exports (``docs/digital-controller.md``).
 
 from .controller import (CONTROLLER_INPUTS, INTEGRATOR_FEEDTHROUGH, DigitalController, SampledGains,
                          build_digital_controller, gains_at_samples)
-from .plant import ZOHDelayParts, anti_alias_statespace, discretize_plant_zoh, zoh_delay_parts
+from .plant import (ZOHDelayParts, anti_alias_statespace, augmented_zoh_statespace, discretize_plant_zoh,
+                    zoh_delay_parts)
 from .sections import (METHODS, ContinuousSection, DiscreteSection, c2d_matched, c2d_tustin, c2d_zoh,
                        discretize_section, lowpass_section, notch_section)
 from .spec import (BLOCKS, CONTROLLER_KEYS, INTEGRATOR_FORMS, SENSORS, AntiAliasSpec, DigitalControllerSpec,

@@ -16,7 +16,7 @@ from ..model.statespace import StackedSS
 from .spec import DigitalControllerSpec, split_delay
 from .statespace import DiscreteStackedSS, zoh_integrals
 
-__all__ = ["discretize_plant_zoh", "zoh_delay_parts", "ZOHDelayParts", "anti_alias_statespace"]
+__all__ = ["discretize_plant_zoh", "augmented_zoh_statespace", "zoh_delay_parts", "ZOHDelayParts", "anti_alias_statespace"]
 
 
 @dataclass(frozen=True)
@@ -83,8 +83,13 @@ def discretize_plant_zoh(plant: StackedSS, sample_s: float, delay_s: float = 0.0
     inputs (u_k) and outputs y_k = C x_k + D u(kT − τ).  ``delay_s`` is one number for every
     instant (the state count depends on it).
     """
+    return augmented_zoh_statespace(zoh_delay_parts(plant.A, plant.B, sample_s, delay_s), plant)
+
+
+def augmented_zoh_statespace(parts: ZOHDelayParts, plant: StackedSS) -> DiscreteStackedSS:
+    """The state-space model of :func:`discretize_plant_zoh` from the parts
+    :func:`zoh_delay_parts` already computed for ``plant`` (no second ``expm``)."""
     C, D = np.asarray(plant.C, float), np.asarray(plant.D, float)
-    parts = zoh_delay_parts(plant.A, plant.B, sample_s, delay_s)
     Phi, G_old, G_new, d, f, T = parts.Phi, parts.Gamma_old, parts.Gamma_new, parts.d, parts.f, parts.sample_s
     n, nx, nu = G_new.shape
     q = d + (1 if f > 0 else 0)

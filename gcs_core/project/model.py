@@ -99,6 +99,7 @@ def validate_project_data(data: Any, source: str = "project") -> None:
                          key="key 'schema_version'")
     # Unknown keys first, with a hint: walk the document along the schema.
     _check_unknown_keys(data, [], source)
+    _check_controller(data, source)
     validator = jsonschema.Draft202012Validator(_schema())
     errors = sorted(validator.iter_errors(data), key=lambda e: (len(e.absolute_path), str(e.absolute_path)))
     if errors:
@@ -146,6 +147,15 @@ def _check_unknown_keys(node, path, source):
         if sub is not None and isinstance(sub.get("items"), dict):
             for i, v in enumerate(node):
                 _check_unknown_keys(v, path + [i], source)
+
+
+def _check_controller(data, source):
+    """The ``controller`` key through :func:`gcs_core.digital.parse_digital_controller`, before
+    the schema, so that each bad value gets its one-line message naming the key (with a
+    "did you mean" hint) rather than the schema's generic one."""
+    from ..digital.spec import parse_digital_controller
+
+    parse_digital_controller(data.get("controller"), source)
 
 
 def _check_mappings(data, source):
@@ -416,6 +426,14 @@ class Project:
     @property
     def controller_sample_s(self) -> float | None:
         return (self.data.get("controller") or {}).get("sample_s")
+
+    @property
+    def digital_controller(self):
+        """The parsed ``controller`` key (:class:`gcs_core.digital.DigitalControllerSpec`), or
+        None for a continuous controller (no ``controller.sample_s``)."""
+        from ..digital.spec import parse_digital_controller
+
+        return parse_digital_controller(self.data.get("controller"), self.source)
 
     @property
     def scenarios(self) -> list[dict]:

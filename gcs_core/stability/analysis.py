@@ -18,6 +18,7 @@ from ..model import LoopModel, StackedSS, loop_model_from_design, open_loop_stat
 from ..model.loop import format_instants
 from ..project import Requirements
 from .. import threads
+from .discrete import DiscreteStabilityResult, analyze_discrete, discrete_columns
 from .describing import LimitCycle, df_locus, nozzle_nonlinearities, predict_limit_cycles
 from .fastloop import LoopEvaluator
 from .grid import FrequencyGrid, adaptive_grid
@@ -123,6 +124,8 @@ class StabilityResult:
     with_zeros: bool = True
     #: instants of the limit-cycle prediction (None: all), computed on first access
     limit_cycle_instants: tuple | None = None
+    #: the sampled-data analysis (``discrete.py``) when the project has ``controller.sample_s``
+    discrete: DiscreteStabilityResult | None = field(default=None, repr=False, compare=False)
 
     def _lazy(self, key, make):
         if key not in self.__dict__:
@@ -207,6 +210,7 @@ class StabilityResult:
             cols[f"{b}_class"] = self.bend_class[:, j]
         for k, v in self.passes.items():
             cols[f"pass_{k}"] = v.astype(int)
+        cols.update(discrete_columns(self))
         return pd.DataFrame(cols)
 
     def nichols(self) -> NicholsData:
@@ -250,7 +254,8 @@ class StabilityResult:
         return {"t_s": self.t_s, "A": ol.A, "B": ol.B, "C": ol.C, "D": ol.D,
                 "states": np.array(ol.states), "pade_order": np.array(self.loop_pade_order),
                 "delay_s": np.array(self.model.delay), "integrator_on": self.model.integrator_on,
-                "feedback": np.array("u = -y")}
+                "feedback": np.array("u = -y"),
+                **({} if self.discrete is None else self.discrete.loops_arrays())}
 
 
 def _requirement_values(req: Requirements | None) -> dict:
@@ -327,9 +332,14 @@ def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = No
     see ``loop_model_from_design``.
     ``limit_cycle_instants``: indices of the instants where limit cycles are predicted
     (default: every instant).  The frequency range is ``analysis.frequency_range_rad_s`` when
-    the project gives it, else automatic (``grid.feature_band``).
+    the project gives it, else automatic (``grid.feature_band``).  With ``controller.sample_s``
+    the sampled-data analysis runs too (``result.discrete``, the ``d_`` columns).
     """
     model = loop_model_from_design(design_result, time_shift_s=time_shift_s, scale=scale)
     project = design_result.project
-    return analyze_model(model, project.requirements, zeros=zeros, limit_cycle_instants=limit_cycle_instants,
-                         frequency_range=project.analysis.frequency_range, grid_options=grid_options)
+    result = analyze_model(model, project.requirements, zeros=zeros, limit_cycle_instants=limit_cycle_instants,
+                           frequency_range=project.analysis.frequency_range, grid_options=grid_options)
+    spec = project.digital_controller
+    if spec is None:
+        return result
+    return replace(result, discrete=analyze_discrete(model, spec, project.requirements, continuous=result))

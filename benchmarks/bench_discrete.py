@@ -1,0 +1,102 @@
+"""Speed of the sampled-data stability analysis (``gcs_core.stability.discrete``) against the
+naive python-control way, same loops, same run.
+
+Ours: ``analyze_discrete`` at n instants of the sample project's pitch loop (detailed plant, two
+bending modes, actuator, gyro, tracking notch), T = 10 ms, compute delay 3 ms (τ = 15 ms =
+1.5 T: a fractional delay, sampled exactly): the grid, every crossing refined, the stability
+interval, PM, delay margin, flex figures and aliasing, and the z-plane closed-loop poles.
+
+Naive, per instant: ``control.c2d(plant, T, 'zoh')`` of the continuous plant u → (θ_m, ω_m)
+(python-control cannot take the fractional delay: it is given the delay rounded to whole
+samples as z^(−d), which makes its work a lower bound), the controller by ``c2d(…, 'tustin')``
+(PI, and the notch prewarped at its frequency), the loop as one discrete state space,
+``control.stability_margins`` (gain margin, phase margin, crossings) and
+``control.poles(feedback)``.  That is less than ours computes (no stability interval beyond
+the first crossing pair, no flex figures, no aliasing), so the ratio is a lower bound.
+
+Growth: ours at n = 37, 74, 148, 296 instants; time per instant printed (flat = linear).
+
+Run: ``.venv/bin/python benchmarks/bench_discrete.py [--quick]``.  Ratios > 1 mean ours is faster.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import control  # noqa: E402
+
+from gcs_core import design, load_project  # noqa: E402
+from gcs_core.digital import parse_digital_controller  # noqa: E402
+from gcs_core.model import loop_model_from_design  # noqa: E402
+from gcs_core.stability.discrete import analyze_discrete  # noqa: E402
+from gcs_core.stability.discrete_loop import sampler_plant  # noqa: E402
+
+T = 0.01
+SPEC = {"sample_s": T, "compute_delay_s": 0.003}
+
+
+def best(fn, repeat=3):
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out)
+
+
+def naive(model, spec, instants):
+    plant = sampler_plant(model, spec)
+    d = int(round((spec.compute_delay_s + model.delay) / spec.sample_s))
+    delay = control.tf([1.0], [1.0] + [0.0] * d, spec.sample_s)
+    out = []
+    for i in instants:
+        gd = control.c2d(control.ss(plant.A[i], plant.B[i], plant.C[i], plant.D[i]), spec.sample_s, "zoh")
+        pi = control.c2d(control.tf([model.KP[i], model.KI[i]], [1.0, 0.0]), spec.sample_s, "tustin")
+        w = model.notch_omega[i]
+        notch = control.c2d(control.tf([1.0, 2 * model.notch_zeta_zero[i] * w, w * w],
+                                       [1.0, 2 * model.notch_zeta_pole[i] * w, w * w]), spec.sample_s, "tustin",
+                            prewarp_frequency=w)
+        ps = control.ss(pi)
+        ctrl = control.ss(ps.A, np.hstack([ps.B, np.zeros((ps.nstates, 1))]), ps.C,
+                          np.hstack([ps.D, [[model.KD[i]]]]), spec.sample_s)
+        L = control.ss(notch) * ctrl * gd * control.ss(delay)
+        gm, pm, sm, wpc, wgc, wms = control.stability_margins(L, returnall=True)
+        cl = control.poles(control.feedback(L, 1))
+        out.append((gm, pm, np.max(np.abs(cl))))
+    return out
+
+
+def main(quick=False):
+    dr = design(load_project(ROOT / "sample_projects" / "vls_pitch.json"))
+    model = loop_model_from_design(dr)
+    spec = parse_digital_controller(SPEC)
+    req = dr.project.requirements
+    analyze_discrete(model.select(np.arange(4)), spec, req)  # compile / load the kernel
+    n_all = model.n
+    print(f"sampled-data analysis, VLS pitch loop, T = {T * 1e3:g} ms, compute delay "
+          f"{SPEC['compute_delay_s'] * 1e3:g} ms + actuator {model.delay * 1e3:g} ms")
+    sizes = [n_all // 8, n_all // 4, n_all // 2, n_all] if not quick else [n_all // 4, n_all]
+    times = {}
+    for n in sizes:
+        sub = model.select(np.arange(n))
+        times[n] = best(lambda: analyze_discrete(sub, spec, req), repeat=2 if quick else 3)
+        print(f"   ours   n = {n:4d}: {times[n] * 1e3:8.1f} ms   {times[n] / n * 1e6:7.0f} µs/instant")
+    m = 20 if quick else 40
+    inst = np.linspace(0, n_all - 1, m).astype(int)
+    per = best(lambda: naive(model, spec, inst), repeat=1 if quick else 2) / m
+    naive_all = per * n_all
+    print(f"   naive  (c2d + stability_margins + poles, {m} instants timed): {per * 1e3:7.2f} ms/instant, "
+          f"{naive_all * 1e3:8.1f} ms for {n_all}")
+    print(f"   ratio at n = {n_all}: {naive_all / times[n_all]:6.1f}x")
+    return naive_all / times[n_all]
+
+
+if __name__ == "__main__":
+    main(quick="--quick" in sys.argv)
