@@ -14,7 +14,8 @@ samples as z^(−d), which makes its work a lower bound), the controller by ``c2
 ``control.poles(feedback)``.  That is less than ours computes (no stability interval beyond
 the first crossing pair, no flex figures, no aliasing), so the ratio is a lower bound.
 
-Growth: ours at n = 37, 74, 148, 296 instants; time per instant printed (flat = linear).
+Growth: ours at n = 74, 148, 296 (every 4th, every 2nd, all instants), 592 and 1184 (the flight
+repeated); time per instant printed (flat = linear).
 
 Run: ``.venv/bin/python benchmarks/bench_discrete.py [--quick]``.  Ratios > 1 mean ours is faster.
 """
@@ -82,10 +83,14 @@ def main(quick=False):
     n_all = model.n
     print(f"sampled-data analysis, VLS pitch loop, T = {T * 1e3:g} ms, compute delay "
           f"{SPEC['compute_delay_s'] * 1e3:g} ms + actuator {model.delay * 1e3:g} ms")
-    sizes = [n_all // 8, n_all // 4, n_all // 2, n_all] if not quick else [n_all // 4, n_all]
+    # the flight at every 4th and 2nd instant, whole, and repeated 2 and 4 times: the same mix
+    # of instants at every size, so the time per instant shows the growth
+    subsets = {n_all // 4: np.arange(0, n_all, 4)[:n_all // 4], n_all // 2: np.arange(0, n_all, 2)[:n_all // 2],
+               n_all: np.arange(n_all), 2 * n_all: np.tile(np.arange(n_all), 2), 4 * n_all: np.tile(np.arange(n_all), 4)}
+    sizes = sorted(subsets) if not quick else [n_all // 4, n_all]
     times = {}
     for n in sizes:
-        sub = model.select(np.arange(n))
+        sub = model.select(subsets[n])
         times[n] = best(lambda: analyze_discrete(sub, spec, req), repeat=2 if quick else 3)
         print(f"   ours   n = {n:4d}: {times[n] * 1e3:8.1f} ms   {times[n] / n * 1e6:7.0f} µs/instant")
     m = 20 if quick else 40
