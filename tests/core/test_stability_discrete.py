@@ -256,3 +256,20 @@ def test_integrator_off_placeholder_is_hidden():
     # type-0 loop: the static crossing at ω = 0 (z = 1) gives k_low = Mα/(KP·|Mβ|) as in continuous time
     assert d.k_low[1] == pytest.approx(2.0 / (2.0 * 4.0), rel=1e-6)
     assert d.omega_gm_low[1] == 0.0
+
+
+@pytest.mark.parametrize("mode_gain,cls", [(0.5, "gain"), (3.0, "insufficient"), (8.0, "unstable")])
+def test_t_to_zero_flex_figures_converge(mode_gain, cls):
+    """At T = 0.1 ms the discrete flex figures of an un-notched mode are the continuous ones:
+    same class, peak within 0.02 dB and 0.1 % in frequency, same phase distance."""
+    m = make_model(np.linspace(1.0, 2.5, 3), -4.0, 2.2, 0.6, 0.9, Mq=0.05, actuator=(50.0, 0.7, 0.012),
+                   gyro=(60.0, 0.7), modes=[(30.0, 0.01, mode_gain, 0.2, 0.05)])
+    c = analyze_model(m)
+    d = analyze_discrete(m, parse_digital_controller({"sample_s": 1e-4}), continuous=c)
+    assert list(c.bend_class[:, 0]) == [cls] * 3 and list(d.flex.cls[:, 0]) == [cls] * 3
+    assert d.flex.peak_db[:, 0] == pytest.approx(c.bend_peak_db[:, 0], abs=0.02)
+    assert d.flex.peak_omega[:, 0] == pytest.approx(c.bend_peak_omega[:, 0], rel=1e-3)
+    assert np.all(d.stable == c.stable)
+    fin = np.isfinite(c.bend_pm_deg[:, 0])
+    assert np.all(np.isfinite(d.flex.pm_deg[:, 0]) == fin)
+    assert d.flex.pm_deg[fin, 0] == pytest.approx(c.bend_pm_deg[fin, 0], abs=0.1)
