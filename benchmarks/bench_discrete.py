@@ -23,7 +23,6 @@ Run: ``.venv/bin/python benchmarks/bench_discrete.py [--quick]``.  Ratios > 1 me
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import control  # noqa: E402
+from bench_digital import best  # noqa: E402
 
 from gcs_core import design, load_project  # noqa: E402
 from gcs_core.digital import parse_digital_controller  # noqa: E402
@@ -41,15 +41,6 @@ from gcs_core.stability.discrete_loop import sampler_plant  # noqa: E402
 
 T = 0.01
 SPEC = {"sample_s": T, "compute_delay_s": 0.003}
-
-
-def best(fn, repeat=3):
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
 
 
 def naive(model, spec, instants):
@@ -86,7 +77,8 @@ def main(quick=False):
     # the flight at every 4th and 2nd instant, whole, and repeated 2 and 4 times: the same mix
     # of instants at every size, so the time per instant shows the growth
     subsets = {n_all // 4: np.arange(0, n_all, 4)[:n_all // 4], n_all // 2: np.arange(0, n_all, 2)[:n_all // 2],
-               n_all: np.arange(n_all), 2 * n_all: np.tile(np.arange(n_all), 2), 4 * n_all: np.tile(np.arange(n_all), 4)}
+               n_all: np.arange(n_all), 2 * n_all: np.tile(np.arange(n_all), 2),
+               4 * n_all: np.tile(np.arange(n_all), 4)}
     sizes = sorted(subsets) if not quick else [n_all // 4, n_all]
     times = {}
     for n in sizes:

@@ -267,6 +267,25 @@ def _requirement_values(req: Requirements | None) -> dict:
     return vals
 
 
+def requirement_passes(req: dict, stable, gm_low_db, gm_high_db, pm_deg, delay_margin_s, bend_class) -> dict:
+    """Requirement name → (n,) bool: ``stable`` and each margin of ``req`` (the values of
+    :func:`_requirement_values`) met at a stable instant, each mode's class ``gain`` or ``phase``
+    (``bend_class`` (n, N)), and ``all``.  The continuous and the sampled-data analyses share it."""
+    passes = {"stable": stable.copy()}
+    if "gm_low_db" in req:
+        passes["gm_low_db"] = stable & (gm_low_db >= req["gm_low_db"])
+    if "gm_high_db" in req:
+        passes["gm_high_db"] = stable & (gm_high_db >= req["gm_high_db"])
+    if "pm_deg" in req:
+        passes["pm_deg"] = stable & (np.abs(pm_deg) >= req["pm_deg"])
+    if "delay_margin_s" in req:
+        passes["delay_margin_s"] = stable & (delay_margin_s >= req["delay_margin_s"])
+    for j in range(bend_class.shape[1]):
+        passes[f"bend{j + 1}"] = stable & np.isin(bend_class[:, j], ("gain", "phase"))
+    passes["all"] = np.logical_and.reduce(list(passes.values()))
+    return passes
+
+
 def analyze_model(model: LoopModel, requirements: Requirements | None = None, *, zeros: bool = True,
                   limit_cycle_instants=None, frequency_range=None, grid_options: dict | None = None,
                   warnings: tuple[str, ...] = ()) -> StabilityResult:
@@ -298,18 +317,7 @@ def analyze_model(model: LoopModel, requirements: Requirements | None = None, *,
             f"the Padé poles (order up to {MAX_ORDER}) and the Nyquist count of the exact-delay loop disagree at "
             f"{format_instants(model.t_s[disagree])}: those instants are reported unstable unless both say stable",)
     cls = flex_classes(fig, mode_poles(model, poles, hidden), req["flex_gain_db"], req["flex_pm_deg"])
-    passes = {"stable": stable.copy()}
-    if "gm_low_db" in req:
-        passes["gm_low_db"] = stable & (gm_low >= req["gm_low_db"])
-    if "gm_high_db" in req:
-        passes["gm_high_db"] = stable & (gm_high >= req["gm_high_db"])
-    if "pm_deg" in req:
-        passes["pm_deg"] = stable & (np.abs(pm) >= req["pm_deg"])
-    if "delay_margin_s" in req:
-        passes["delay_margin_s"] = stable & (dm >= req["delay_margin_s"])
-    for j in range(model.n_modes):
-        passes[f"bend{j + 1}"] = stable & np.isin(cls[:, j], ("gain", "phase"))
-    passes["all"] = np.logical_and.reduce(list(passes.values()))
+    passes = requirement_passes(req, stable, gm_low, gm_high, pm, dm, cls)
     lc_inst = None if limit_cycle_instants is None else tuple(np.atleast_1d(limit_cycle_instants).tolist())
     return StabilityResult(
         t_s=model.t_s, stable=stable, max_real_pole=mrp, gm_low_db=gm_low, gm_high_db=gm_high,

@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..digital import DigitalControllerSpec
-from ..errors import InputError
 from ..model import LoopModel
 from ..model.loop import INTEGRATOR_OFF_POLE
 from ..model.statespace import closed_loop_matrix
@@ -358,7 +357,8 @@ def _flex(loop: DiscreteLoop, g: DiscreteGrid, poles, hidden, flex_gain_db, flex
             # the peak itself (refined between grid points) belongs to the region
             pk_dist = np.where(has[k], np.abs(wrap180(np.angle(loop.L(k, peak_w[k, i]), deg=True) + 180.0)), np.inf)
             pmd[k, i] = np.where(rid >= 0, np.minimum(dmin[np.maximum(rid, 0)], pk_dist), pk_dist)
-        cls[:, i] = np.where(figure <= flex_gain_db, "gain", np.where(pmd[:, i] >= flex_pm_deg, "phase", "insufficient"))
+        cls[:, i] = np.where(figure <= flex_gain_db, "gain",
+                             np.where(pmd[:, i] >= flex_pm_deg, "phase", "insufficient"))
     cls = np.where(mode_unstable, "unstable", cls).astype(object)
     return DiscreteFlex(wa, aliased, gain_db, peak_db, peak_w, att, pmd, cls)
 
@@ -505,7 +505,7 @@ def analyze_discrete(model: LoopModel, spec: DigitalControllerSpec, requirements
     instant (module docstring).  ``continuous`` (a StabilityResult of the same model), when
     given, is used to refuse a Nyquist frequency below the rigid crossover (InputError naming
     ``controller.sample_s`` and the first such instant)."""
-    from .analysis import _requirement_values  # the same requirement values as the continuous analysis
+    from .analysis import _requirement_values, requirement_passes  # the continuous analysis' rules
 
     if continuous is not None:
         _check_crossover(spec, model, continuous)
@@ -524,18 +524,7 @@ def analyze_discrete(model: LoopModel, spec: DigitalControllerSpec, requirements
     stable = max_abs < 1.0
     req = _requirement_values(requirements)
     fx = _flex(loop, g, poles, hidden, req["flex_gain_db"], req["flex_pm_deg"])
-    passes = {"stable": stable.copy()}
-    if "gm_low_db" in req:
-        passes["gm_low_db"] = stable & (gm_low >= req["gm_low_db"])
-    if "gm_high_db" in req:
-        passes["gm_high_db"] = stable & (gm_high >= req["gm_high_db"])
-    if "pm_deg" in req:
-        passes["pm_deg"] = stable & (np.abs(pm) >= req["pm_deg"])
-    if "delay_margin_s" in req:
-        passes["delay_margin_s"] = stable & (dm >= req["delay_margin_s"])
-    for j in range(model.n_modes):
-        passes[f"bend{j + 1}"] = stable & np.isin(fx.cls[:, j], ("gain", "phase"))
-    passes["all"] = np.logical_and.reduce(list(passes.values()))
+    passes = requirement_passes(req, stable, gm_low, gm_high, pm, dm, fx.cls)
     return DiscreteStabilityResult(
         t_s=model.t_s, sample_s=spec.sample_s, compute_delay_s=spec.compute_delay_s, stable=stable,
         max_abs_pole=max_abs, gm_low_db=gm_low, gm_high_db=gm_high, k_low=k_low, k_high=k_high,

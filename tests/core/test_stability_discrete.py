@@ -18,14 +18,10 @@ from gcs_core.stability.discrete import analyze_discrete, folded_rad_s
 from gcs_core.stability.discrete_loop import discrete_loop, hessenberg
 
 from stability_helpers import make_model
+from test_stability_margins import ROUTH
 
-# the rigid simplified loop (Eq. 2), no actuator: (Ma, Mb, KP, KI, KD)
-RIGID = [
-    (2.5, -4.5, 2.0, 0.7, 1.1),
-    (0.3, -3.0, 1.0, 0.2, 0.5),
-    (3.5, -5.0, 2.7, 0.71, 1.17),
-    (1.0, -1.0, 5.0, 0.4, 1.0),
-]
+# the rigid simplified loop (Eq. 2), no actuator: (Ma, Mb, KP, KI, KD), the continuous Routh cases
+RIGID = ROUTH
 
 
 def _python_control_loop(Ma, Mb, KP, KI, KD, T):
