@@ -17,6 +17,9 @@ the first crossing pair, no flex figures, no aliasing), so the ratio is a lower 
 Growth: ours at n = 74, 148, 296 (every 4th, every 2nd, all instants), 592 and 1184 (the flight
 repeated); time per instant printed (flat = linear).
 
+Each size is timed with the kernel calls split over the worker threads (``threads.SPLIT``) and
+in one thread; on a loaded machine the split runs wait for busy cores, so the best is used.
+
 Run: ``.venv/bin/python benchmarks/bench_discrete.py [--quick]``.  Ratios > 1 mean ours is faster.
 """
 
@@ -33,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 import control  # noqa: E402
 from bench_digital import best  # noqa: E402
 
-from gcs_core import design, load_project  # noqa: E402
+from gcs_core import design, load_project, threads  # noqa: E402
 from gcs_core.digital import parse_digital_controller  # noqa: E402
 from gcs_core.model import loop_model_from_design  # noqa: E402
 from gcs_core.stability.discrete import analyze_discrete  # noqa: E402
@@ -70,7 +73,7 @@ def main(quick=False):
     model = loop_model_from_design(dr)
     spec = parse_digital_controller(SPEC)
     req = dr.project.requirements
-    analyze_discrete(model.select(np.arange(4)), spec, req)  # compile / load the kernel
+    analyze_discrete(model, spec, req)  # compile / load the kernel, start the worker threads
     n_all = model.n
     print(f"sampled-data analysis, VLS pitch loop, T = {T * 1e3:g} ms, compute delay "
           f"{SPEC['compute_delay_s'] * 1e3:g} ms + actuator {model.delay * 1e3:g} ms")
@@ -83,8 +86,14 @@ def main(quick=False):
     times = {}
     for n in sizes:
         sub = model.select(subsets[n])
-        times[n] = best(lambda: analyze_discrete(sub, spec, req), repeat=2 if quick else 3)
-        print(f"   ours   n = {n:4d}: {times[n] * 1e3:8.1f} ms   {times[n] / n * 1e6:7.0f} µs/instant")
+        row = []
+        for split in (True, False):  # kernel calls split over the worker threads, or all in this one
+            threads.SPLIT = split
+            row.append(best(lambda: analyze_discrete(sub, spec, req), repeat=2 if quick else 5))
+        threads.SPLIT = True
+        times[n] = min(row)
+        print(f"   ours   n = {n:4d}: {row[0] * 1e3:8.1f} ms split, {row[1] * 1e3:8.1f} ms one thread   "
+              f"{times[n] / n * 1e6:7.0f} µs/instant (best)")
     m = 20 if quick else 40
     inst = np.linspace(0, n_all - 1, m).astype(int)
     per = best(lambda: naive(model, spec, inst), repeat=1 if quick else 2) / m
