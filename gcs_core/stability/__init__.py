@@ -9,15 +9,19 @@
   characteristic polynomials and ``polyroots.py`` their numba root finder; ``poles.py`` stacked
   closed-loop poles and loop zeros; ``rootlocus.py``;
   ``robustness.py`` time shifts and dispersions; ``describing.py`` describing functions and
-  limit cycles.  The kernels run on the threads of ``gcs_core.threads``.
+  limit cycles; ``discrete.py`` the sampled-data analysis (``controller.sample_s``),
+  ``discrete_loop.py`` the sampled loop L(z) and ``discrete_kernels.py`` its evaluator kernel.
+  The kernels run on the threads of ``gcs_core.threads``.
 """
 
 from .analysis import NicholsData, StabilityResult, analyze, analyze_model
 from .describing import LimitCycle, backlash_df, dead_zone_df, saturation_df
+from .discrete import DiscreteStabilityResult, analyze_discrete
 from .margins import CrossingTable, Crossings
 from .robustness import RobustnessResult, robustness_cases, run_robustness
 from .rootlocus import RootLocus, root_locus
 
 __all__ = ["analyze", "analyze_model", "StabilityResult", "NicholsData", "CrossingTable", "Crossings",
            "LimitCycle", "saturation_df", "dead_zone_df", "backlash_df", "RootLocus", "root_locus",
-           "RobustnessResult", "robustness_cases", "run_robustness"]
+           "RobustnessResult", "robustness_cases", "run_robustness", "analyze_discrete",
+           "DiscreteStabilityResult"]
