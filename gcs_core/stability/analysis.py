@@ -18,6 +18,7 @@ from ..model import LoopModel, StackedSS, loop_model_from_design, open_loop_stat
 from ..model.loop import format_instants
 from ..project import Requirements
 from .. import threads
+from .discrete import DiscreteStabilityResult, analyze_discrete, discrete_columns
 from .describing import LimitCycle, df_locus, nozzle_nonlinearities, predict_limit_cycles
 from .fastloop import LoopEvaluator
 from .grid import FrequencyGrid, adaptive_grid
@@ -129,6 +130,8 @@ class StabilityResult:
     limit_cycle_instants: tuple | None = None
     #: the worst case over the mode dispersions (``analysis.mode_dispersions``), None without them
     mode_worst: ModeWorstCase | None = field(default=None, repr=False, compare=False)
+    #: the sampled-data analysis (``discrete.py``) when the project has ``controller.sample_s``
+    discrete: DiscreteStabilityResult | None = field(default=None, repr=False, compare=False)
 
     def _lazy(self, key, make):
         if key not in self.__dict__:
@@ -214,6 +217,7 @@ class StabilityResult:
         cols.update(worst_case_columns(self.mode_worst))
         for k, v in self.passes.items():
             cols[f"pass_{k}"] = v.astype(int)
+        cols.update(discrete_columns(self))
         return pd.DataFrame(cols)
 
     def nichols(self) -> NicholsData:
@@ -257,7 +261,8 @@ class StabilityResult:
         return {"t_s": self.t_s, "A": ol.A, "B": ol.B, "C": ol.C, "D": ol.D,
                 "states": np.array(ol.states), "pade_order": np.array(self.loop_pade_order),
                 "delay_s": np.array(self.model.delay), "integrator_on": self.model.integrator_on,
-                "feedback": np.array("u = -y")}
+                "feedback": np.array("u = -y"),
+                **({} if self.discrete is None else self.discrete.loops_arrays())}
 
 
 def _requirement_values(req: Requirements | None) -> dict:
@@ -267,6 +272,25 @@ def _requirement_values(req: Requirements | None) -> dict:
     vals["flex_gain_db"] = DEFAULT_FLEX_GAIN_DB if req.flex_gain_db is None else req.flex_gain_db
     vals["flex_pm_deg"] = DEFAULT_FLEX_PM_DEG if req.flex_pm_deg is None else req.flex_pm_deg
     return vals
+
+
+def requirement_passes(req: dict, stable, gm_low_db, gm_high_db, pm_deg, delay_margin_s, bend_class) -> dict:
+    """Requirement name → (n,) bool: ``stable`` and each margin of ``req`` (the values of
+    :func:`_requirement_values`) met at a stable instant, each mode's class ``gain`` or ``phase``
+    (``bend_class`` (n, N)), and ``all``.  The continuous and the sampled-data analyses share it."""
+    passes = {"stable": stable.copy()}
+    if "gm_low_db" in req:
+        passes["gm_low_db"] = stable & (gm_low_db >= req["gm_low_db"])
+    if "gm_high_db" in req:
+        passes["gm_high_db"] = stable & (gm_high_db >= req["gm_high_db"])
+    if "pm_deg" in req:
+        passes["pm_deg"] = stable & (np.abs(pm_deg) >= req["pm_deg"])
+    if "delay_margin_s" in req:
+        passes["delay_margin_s"] = stable & (delay_margin_s >= req["delay_margin_s"])
+    for j in range(bend_class.shape[1]):
+        passes[f"bend{j + 1}"] = stable & np.isin(bend_class[:, j], ("gain", "phase"))
+    passes["all"] = np.logical_and.reduce(list(passes.values()))
+    return passes
 
 
 def analyze_model(model: LoopModel, requirements: Requirements | None = None, *, zeros: bool = True,
@@ -300,18 +324,7 @@ def analyze_model(model: LoopModel, requirements: Requirements | None = None, *,
             f"the Padé poles (order up to {MAX_ORDER}) and the Nyquist count of the exact-delay loop disagree at "
             f"{format_instants(model.t_s[disagree])}: those instants are reported unstable unless both say stable",)
     cls = flex_classes(fig, mode_poles(model, poles, hidden), req["flex_gain_db"], req["flex_pm_deg"])
-    passes = {"stable": stable.copy()}
-    if "gm_low_db" in req:
-        passes["gm_low_db"] = stable & (gm_low >= req["gm_low_db"])
-    if "gm_high_db" in req:
-        passes["gm_high_db"] = stable & (gm_high >= req["gm_high_db"])
-    if "pm_deg" in req:
-        passes["pm_deg"] = stable & (np.abs(pm) >= req["pm_deg"])
-    if "delay_margin_s" in req:
-        passes["delay_margin_s"] = stable & (dm >= req["delay_margin_s"])
-    for j in range(model.n_modes):
-        passes[f"bend{j + 1}"] = stable & np.isin(cls[:, j], ("gain", "phase"))
-    passes["all"] = np.logical_and.reduce(list(passes.values()))
+    passes = requirement_passes(req, stable, gm_low, gm_high, pm, dm, cls)
     lc_inst = None if limit_cycle_instants is None else tuple(np.atleast_1d(limit_cycle_instants).tolist())
     return StabilityResult(
         t_s=model.t_s, stable=stable, max_real_pole=mrp, gm_low_db=gm_low, gm_high_db=gm_high,
@@ -354,13 +367,18 @@ def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = No
     (default: every instant).  The frequency range is ``analysis.frequency_range_rad_s`` when
     the project gives it, else automatic (``grid.feature_band``).
     ``mode_dispersions`` (default True) adds the worst case over ``analysis.mode_dispersions``
-    (:func:`with_mode_worst_case`; about one nominal analysis per box sample and mode).
+    (:func:`with_mode_worst_case`; about one nominal analysis per box sample and mode).  With
+    ``controller.sample_s`` the sampled-data analysis runs too (``result.discrete``, the ``d_``
+    columns).
     """
     model = loop_model_from_design(design_result, time_shift_s=time_shift_s, scale=scale)
     project = design_result.project
     result = analyze_model(model, project.requirements, zeros=zeros, limit_cycle_instants=limit_cycle_instants,
                            frequency_range=project.analysis.frequency_range, grid_options=grid_options)
-    if not mode_dispersions:
+    if mode_dispersions:
+        result = with_mode_worst_case(result, project, frequency_range=project.analysis.frequency_range,
+                                      grid_options=grid_options)
+    spec = project.digital_controller
+    if spec is None:
         return result
-    return with_mode_worst_case(result, project, frequency_range=project.analysis.frequency_range,
-                                grid_options=grid_options)
+    return replace(result, discrete=analyze_discrete(model, spec, project.requirements, continuous=result))
