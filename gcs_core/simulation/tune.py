@@ -30,10 +30,11 @@ BIG = 10.0
 
 def stability_minima(design_result) -> dict:
     """Minimum margins over the flight from :func:`gcs_core.stability.analyze`:
-    ``{"gm_low_db", "gm_high_db", "pm_deg", "stable"}``."""
+    ``{"gm_low_db", "gm_high_db", "pm_deg", "stable"}``.  The rigid margins only: the worst case
+    over ``analysis.mode_dispersions`` (flex figures, which these minima do not hold) is skipped."""
     from ..stability import analyze
 
-    st = analyze(design_result, zeros=False, limit_cycle_instants=[])
+    st = analyze(design_result, zeros=False, limit_cycle_instants=[], mode_dispersions=False)
     m = st.minima()
     return {"gm_low_db": m["gm_low_db"][0], "gm_high_db": m["gm_high_db"][0], "pm_deg": m["pm_deg"][0],
             "stable": bool(np.all(st.stable))}
