@@ -64,9 +64,9 @@ def kernel_dispatchers() -> dict:
     """``{"module.function": dispatcher}`` of every ``cache=True`` numba kernel of the core (each under
     the module that defines it)."""
     from .simulation import kernel
-    from .stability import loop_kernels, polyroots
+    from .stability import discrete_kernels, loop_kernels, polyroots
 
-    return {f"{mod.__name__}.{name}": f for mod in (loop_kernels, polyroots, kernel)
+    return {f"{mod.__name__}.{name}": f for mod in (loop_kernels, polyroots, discrete_kernels, kernel)
             for name, f in vars(mod).items()
             if hasattr(f, "stats") and getattr(f, "py_func", None) is not None
             and f.py_func.__module__ == mod.__name__}
@@ -78,21 +78,25 @@ def _cache_counts(dispatchers) -> dict:
 
 
 def warm_up() -> WarmUpReport:
-    """Run the stability analysis on four instants and a 0.2 s simulation of the sample project
-    (the same kernel signatures as every real call).  The time includes importing numba and the
-    kernel modules."""
+    """Run the stability analysis on four instants (continuous, and sampled at 20 ms), and a 0.2 s
+    simulation of the sample project (the same kernel signatures as every real call).  The time
+    includes importing numba and the kernel modules."""
     t0 = time.perf_counter()
     from .model import loop_model_from_design
     from .pipeline import design
     from .project import load_project
     from .samples import sample_path
     from .simulation import parse_scenarios, simulate_batch
+    from .digital.spec import parse_digital_controller
     from .stability import analyze_model
+    from .stability.discrete import analyze_discrete
 
     dispatchers = kernel_dispatchers()
     before = _cache_counts(dispatchers)
     design_result = design(load_project(sample_path("vls_pitch")))
-    analyze_model(loop_model_from_design(design_result).select(slice(0, 4)))
+    model = loop_model_from_design(design_result).select(slice(0, 4))
+    analyze_model(model)
+    analyze_discrete(model, parse_digital_controller({"sample_s": 0.02}))
     scenario = parse_scenarios(design_result.project)[0]
     simulate_batch(design_result, replace(scenario, t1=scenario.t0 + 0.2))
     seconds = time.perf_counter() - t0

@@ -10,14 +10,14 @@ import numpy as np
 
 from gcs_core import warmup
 from gcs_core.simulation import kernel
-from gcs_core.stability import loop_kernels, polyroots
+from gcs_core.stability import discrete_kernels, loop_kernels, polyroots
 
 
 def test_warm_up_compiles_every_kernel_the_analysis_and_the_simulator_use():
     report = warmup.warm_up()
     assert {k.name for k in report.kernels} == set(warmup.kernel_dispatchers())
     assert report.seconds > 0 and "numba kernels ready" in report.summary()
-    kernels = {f"{mod.__name__}.{name}": f for mod in (loop_kernels, polyroots, kernel)
+    kernels = {f"{mod.__name__}.{name}": f for mod in (loop_kernels, polyroots, discrete_kernels, kernel)
                for name, f in vars(mod).items() if hasattr(f, "signatures") and not name.startswith("_")}
     before = {name: len(f.signatures) for name, f in kernels.items()}
     from gcs_core import design, load_project
@@ -25,9 +25,12 @@ def test_warm_up_compiles_every_kernel_the_analysis_and_the_simulator_use():
     from gcs_core.simulation import RunSet, parse_scenarios, simulate_batch
     from gcs_core.stability import analyze
 
-    design_result = design(load_project(sample_path("vls_yaw")))
+    project = load_project(sample_path("vls_yaw"))
+    design_result = design(project)
     st = analyze(design_result)
     assert np.all(np.isfinite(st.max_real_pole))
+    sampled = design(project.updated("controller", {"sample_s": 0.01}))
+    assert analyze(sampled, mode_dispersions=False).discrete is not None
     sc = parse_scenarios(design_result.project)[0]
     sim = simulate_batch(design_result, replace(sc, t1=sc.t0 + 0.1),
                          RunSet.from_arrays(M_alpha_scale=np.linspace(0.9, 1.1, 9)))
