@@ -93,6 +93,8 @@ def run(args) -> int:
     for w in st.warnings:
         info(f"warning: {w}")
     info(f"{project.name}: {st.summary()} -> {out}")
+    if st.discrete is not None:
+        info(f"{project.name}: {st.discrete.summary()}")
     for c, r in zip(rob.cases, rob.results):
         info(f"  case {c.name}: {r.summary()}")
     if args.strict and not st.passed:

@@ -58,6 +58,8 @@ def run(args) -> int:
     for w in st.warnings:
         info(f"warning: {w}")
     info(f"{project.name}: {st.summary()}")
+    if st.discrete is not None:
+        info(f"{project.name}: {st.discrete.summary()}")
     ok &= st.passed
     perf = None
     if project.scenarios:

@@ -382,6 +382,12 @@ def stability_section(design_result, stab):
                                  "(those at the event instants)."))
     if stab.n_modes:
         subsections.insert(0, flex_section(design_result, stab))
+    if stab.discrete is not None:
+        from .digital import digital_section
+
+        digital, digital_checks = digital_section(design_result, stab)
+        subsections.insert(0, digital)
+        checks = checks + digital_checks
     section = Section("stability", "Stability", paragraphs=(
         "Detailed loop (paper Fig. 1) at every schedule instant, delay as Padé for the poles and exact for "
         "the frequency response.  " + stab.summary() + ".",), tables=tuple(tables),

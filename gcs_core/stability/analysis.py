@@ -186,7 +186,9 @@ class StabilityResult:
 
     @property
     def passed(self) -> bool:
-        return bool(np.all(self.passes["all"]))
+        """Every requirement met at every instant, by the continuous analysis and, for a sampled
+        controller, by the sampled-data one (the loop the flight computer runs)."""
+        return bool(np.all(self.passes["all"])) and (self.discrete is None or self.discrete.passed)
 
     def failures(self) -> dict:
         """Requirement name → times [s] where it fails (only the failing ones)."""

@@ -155,8 +155,8 @@ def discrete_grid(loop: DiscreteLoop, per_decade: int = 20, passes: int = 12, ma
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = L[1:] / L[:-1]
             lnm = np.log(np.abs(L))
-        loud = np.maximum(lnm[1:], lnm[:-1]) > QUIET_LN
-        flag = same & loud & ((np.abs(np.angle(ratio, deg=True)) > lim_ph) | (np.abs(np.log(np.abs(ratio))) > lim_ln))
+            loud = np.maximum(lnm[1:], lnm[:-1]) > QUIET_LN
+            flag = same & loud & ((np.abs(np.angle(ratio, deg=True)) > lim_ph) | (np.abs(np.log(np.abs(ratio))) > lim_ln))
         flag &= w[1:] > w[:-1] * (1.0 + 1e-9)
         j = np.flatnonzero(flag)
         if j.size == 0:
@@ -291,7 +291,8 @@ def _flex(loop: DiscreteLoop, g: DiscreteGrid, poles, hidden, flex_gain_db, flex
     pv = np.where(hidden, np.inf, poles)
     near = np.argmin(np.abs(pv[:, None, :] - zol[:, :, None]), axis=2)
     mode_unstable = np.abs(np.take_along_axis(poles, near, axis=1)) >= 1.0
-    gain_db = 20.0 * np.log10(np.abs(loop.L(np.broadcast_to(np.arange(n)[:, None], shape), wa)))
+    with np.errstate(divide="ignore"):  # |L| = 0 exactly (a zero on the unit circle) is −inf dB
+        gain_db = 20.0 * np.log10(np.abs(loop.L(np.broadcast_to(np.arange(n)[:, None], shape), wa)))
     for i in range(N):
         lo, hi = 0.75 * wa[:, i], np.minimum(1.25 * wa[:, i], wn)
         for l in range(N):  # cut the band at the geometric mean with another mode inside it
@@ -477,13 +478,17 @@ class DiscreteStabilityResult:
         head = (f"sampled at {1e3 * self.sample_s:g} ms: " +
                 (f"stable (|z| < 1) at all {self.n} instants" if bad == 0 else f"UNSTABLE at {bad}/{self.n} instants"))
         parts = []
-        for name, v in (("gm_low", self.gm_low_db), ("gm_high", self.gm_high_db), ("|pm|", np.abs(self.pm_deg))):
+        for name, v, unit in (("gm_low", self.gm_low_db, "dB"), ("gm_high", self.gm_high_db, "dB"),
+                              ("|pm|", np.abs(self.pm_deg), "deg")):
             i = int(np.argmin(v))
-            parts.append(f"{name} {v[i]:.2f} @ {self.t_s[i]:g} s")
+            parts.append(f"{name} {v[i]:.2f} {unit} @ {self.t_s[i]:g} s")
         i = int(np.argmin(self.delay_margin_s))
         parts.append(f"delay margin {self.delay_margin_samples[i]:.2f} samples @ {self.t_s[i]:g} s")
         n_al = int(np.sum(np.any(self.flex.aliased, axis=1)))
-        return head + "; min " + ", ".join(parts) + f"; aliased bending modes at {n_al} instants"
+        fails = {k: int(np.sum(~v)) for k, v in self.passes.items() if k != "all" and not np.all(v)}
+        req = "requirements met" if not fails else "requirements FAILED: " + ", ".join(
+            f"{k} ({v} instants)" for k, v in fails.items())
+        return head + "; min " + ", ".join(parts) + f"; aliased bending modes at {n_al} instants; {req}"
 
 
 def _check_crossover(spec: DigitalControllerSpec, model: LoopModel, continuous) -> None:
