@@ -8,6 +8,9 @@ import panel as pn
 import param
 from panel.custom import JSComponent
 
+from gcs_core.errors import InputError
+
+from .executor import JobCancelled
 from .state import ProjectState
 from .throttle import LatestWins
 from .usertext import html_text, md_text, public_message
@@ -66,8 +69,9 @@ def build_app(doc=None) -> pn.viewable.Viewable:
     """The app of one browser session (``doc`` is the session's Bokeh document).
 
     With a document the session starts off the event loop: the page shows "Opening …" while a
-    worker of the server pool opens the default sample and builds the views (about 2 s of Bokeh
-    model construction that would otherwise stall every session), then the views replace it.  When
+    worker of the server pool opens the default sample (its files are read once per process,
+    ``app.state``) and builds the sidebar and the first tab, then they replace it; every other
+    tab is built on its first show (:class:`LazyTabs`).  When
     the session is destroyed (``pn.state.on_session_destroyed``) its jobs are cancelled
     (:meth:`ProjectState.close`).  Without a document (notebooks, benchmarks) it is built at once.
     """
@@ -86,10 +90,18 @@ def build_app(doc=None) -> pn.viewable.Viewable:
         return _session(state, doc)
 
     def attach(built):  # the event loop, document lock held
+        if not pn.state.loaded:
+            # The page has not connected yet: Panel would not send a layout change made now
+            # (the session starts in ~0.1 s, often before the browser's websocket is open).
+            pn.state.onload(lambda: show(built))
+        else:
+            show(built)
+
+    def show(built):
         app, on_title = built
         on_title()
         root.objects = [app]
-        root._gcs_views = app._gcs_views
+        root._gcs_tabs = app._gcs_tabs
 
     def failed(exc):
         log.error("the session could not start: %s", exc, exc_info=exc)
@@ -134,18 +146,16 @@ def _session(state: ProjectState, doc):
     state.param.watch(on_title, ["modified", "project"])
     state.param.watch(on_timing, ["timing", "pending"])
     on_timing()
-    views = [ProjectView(state=state), DatabaseView(state=state), DesignView(state=state), GainsView(state=state),
-             StabilityView(state=state), PerformanceView(state=state), MonteCarloView(state=state),
-             CompareView(state=state), ReportView(state=state)]
-    tabs = pn.Tabs(*[(name, v) for name, v in zip(TAB_NAMES, views)], sizing_mode="stretch_width",
-                   dynamic=True, name="tabs")
+    lazy = LazyTabs(state, doc)
+    tabs = pn.Tabs(*zip(TAB_NAMES, lazy.panes), sizing_mode="stretch_width", dynamic=True, name="tabs")
 
     def tab_changed(event):
         state.want_stability = TAB_NAMES[event.new] in STABILITY_TABS
-        _on_tab(state, views, event.old, event.new)
+        _on_tab(state, lazy, event.old, event.new)
 
     tabs.param.watch(tab_changed, "active")
-    views[0].show()
+    lazy.view(0)  # the first tab is built with the session (a worker thread with a document)
+    lazy.show(0)
     controls = DesignControls(state=state)
     rule = pn.pane.HTML("", height=1, margin=(6, 5), sizing_mode="stretch_width",
                         styles={"border-top": "1px solid #dde"})  # not pn.layout.Divider: its CSS comes from a CDN
@@ -159,7 +169,7 @@ def _session(state: ProjectState, doc):
         stylesheets=[CSS],
     )
     app._gcs_state = state  # for benchmarks and debugging in a notebook
-    app._gcs_views = views
+    app._gcs_tabs = lazy
     return app, on_title
 
 
@@ -184,12 +194,110 @@ def _title_html(title: str) -> str:
             f'{html_text(title)}</h1>')
 
 
-def _on_tab(state, views, old, new):
-    """Only the visible tab updates (see ``TabView``): hide the old one, bring the new one up to date."""
-    if old is not None and 0 <= old < len(views):
-        views[old].hide()
+def _on_tab(state, lazy, old, new):
+    """Only the visible tab updates (see ``TabView``): hide the old one, bring the new one up to
+    date (building it on its first show)."""
+    if old is not None:
+        lazy.hide(old)
     try:
-        views[new].show()
+        lazy.show(new)
     except Exception as exc:  # never kill the session
         log.exception("showing a tab failed")
         state.notify("error", str(exc))
+
+
+#: The view class of each tab of :data:`TAB_NAMES`.
+TAB_VIEWS = (ProjectView, DatabaseView, DesignView, GainsView, StabilityView, PerformanceView, MonteCarloView,
+             CompareView, ReportView)
+
+
+class LazyTabs:
+    """The tab views of a session, each built on its first show (``docs/app.md``, "Session start").
+
+    ``panes[i]`` is the content of tab ``i``: empty until the tab is first shown, then its view.
+    A session opens with the first tab built; the others cost nothing until a user opens them.
+    With a document, a view is built in the server's worker pool (its figures and widgets are
+    0.05–0.4 s of Python; the event loop every session shares only attaches the finished view);
+    when the session's or the server's job slots are all taken by long jobs (Monte Carlo,
+    performance runs), the view is built on the event loop instead, since waiting for them could
+    take minutes.  Without a document (notebooks, benchmarks) it is built at once.
+    """
+
+    def __init__(self, state: ProjectState, doc):
+        self.state = state
+        self.doc = doc
+        self.views: list = [None] * len(TAB_VIEWS)
+        self.panes = [pn.Column(sizing_mode="stretch_width", margin=0) for _ in TAB_VIEWS]
+        self._building: set[int] = set()
+        self._visible: int | None = None
+
+    def view(self, i: int):
+        """The view of tab ``i``, built now if it is not yet (synchronously)."""
+        if self.views[i] is None:
+            self._attach(i, self._build(i))
+        return self.views[i]
+
+    def all_views(self) -> list:
+        """Every tab's view, building the missing ones (benchmarks: every view shown)."""
+        return [self.view(i) for i in range(len(TAB_VIEWS))]
+
+    def show(self, i: int) -> None:
+        self._visible = i
+        if self.views[i] is not None:
+            self.views[i].show()
+            return
+        if self.doc is None:
+            self.view(i)  # shown by _attach
+            return
+        if i in self._building:
+            return
+        self._building.add(i)
+        self.panes[i].objects = [markdown(f"Building the {TAB_NAMES[i]} tab …", margin=(20, 20),
+                                          css_classes=["gcs-tab-building"])]
+        try:
+            slot = self.state.jobs.reserve(f"{TAB_NAMES[i]} tab")
+        except JobCancelled:
+            return
+        except InputError:  # every slot runs a long job: build here (bounded) rather than wait for one
+            self._building.discard(i)
+            self._attach(i, self._build(i))
+            return
+
+        async def build():
+            try:
+                view = await self.state.jobs.run(slot, self._build, i)
+            except JobCancelled:
+                return
+            except Exception as exc:
+                log.exception("building a tab failed")
+                self.doc.add_next_tick_callback(lambda: self._failed(i, exc))
+                return
+            self.doc.add_next_tick_callback(lambda: self._attach(i, view))
+
+        from bokeh.document import without_document_lock
+
+        self.doc.add_next_tick_callback(without_document_lock(build))
+
+    def hide(self, i: int) -> None:
+        if self._visible == i:
+            self._visible = None
+        if 0 <= i < len(self.views) and self.views[i] is not None:
+            self.views[i].hide()
+
+    def _build(self, i: int):
+        return TAB_VIEWS[i](state=self.state)
+
+    def _attach(self, i: int, view) -> None:
+        """The event loop (document lock held): the built view replaces the tab's placeholder."""
+        self._building.discard(i)
+        if self.views[i] is not None or self.state.closed:
+            return
+        self.views[i] = view
+        self.panes[i].objects = [view]
+        if self._visible == i:
+            view.show()
+
+    def _failed(self, i: int, exc: BaseException) -> None:
+        self._building.discard(i)
+        self.panes[i].objects = []
+        self.state.notify("error", f"the {TAB_NAMES[i]} tab could not be built: {exc}")

@@ -3,7 +3,8 @@
 It owns the core objects (project, database, design result, stability result, performance and
 Monte Carlo results, the pinned design of the Compare tab) and starts the jobs of ``app/jobs.py``.
 Views only read its parameters and call its methods; no module-level mutable state exists, so two
-sessions never share a design.
+sessions never share a design.  The sample projects' files are read once per process and shared
+read-only (``_shared_sample``): a new session only copies the project's JSON dict.
 
 Recompute chain (``docs/app.md``): a change of Q, R, the design instant or a gain edit
 creates a new immutable :class:`~gcs_core.project.Project` at once (so the widgets and the
@@ -598,8 +599,40 @@ class ProjectState(param.Parameterized):
 
 # ------------------------------------------------------------------------------ openers (worker threads)
 def _open_sample(name: str):
-    project = load_project(sample_path(name), strict_paths=True)
-    return project, load_database(project)
+    """A sample project and its database.  Both are read once per server process and shared by
+    every session (:func:`_shared_sample`); each session gets its own copy of the project's small
+    JSON dict, so nothing a session does can reach another."""
+    project, table = _shared_sample(name)
+    return replace(project, data=copy.deepcopy(project.data)), table
+
+
+_samples_lock = threading.Lock()
+_samples: dict = {}
+
+
+def _shared_sample(name: str):
+    """The parsed sample ``name`` and its coefficient table, loaded on the first call and kept for
+    the life of the process (re-read when a file of the sample changes).  The table's arrays are
+    made read-only: sessions share it, and a write to it would be a bug that reaches them all.
+    The only module-level state of the app, and it is read-only."""
+    path = sample_path(name)
+    folder = path.parent
+    stamp = tuple(sorted((f.name, f.stat().st_mtime_ns, f.stat().st_size) for f in folder.rglob("*") if f.is_file()))
+    with _samples_lock:
+        hit = _samples.get(name)
+        if hit is not None and hit[0] == stamp:
+            return hit[1], hit[2]
+        project = load_project(path, strict_paths=True)
+        table = _read_only(load_database(project))
+        _samples[name] = (stamp, project, table)
+        return project, table
+
+
+def _read_only(table: CoefficientTable) -> CoefficientTable:
+    for a in (table.t_s, *table.columns.values()):
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return table
 
 
 def _open_project_file(path, strict_paths: bool):
