@@ -20,18 +20,19 @@ import argparse
 import os
 import asyncio
 import re
-import socket
 import statistics
 import subprocess
 import sys
 import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+from server_helpers import FIRST_PAGE_TIMEOUT_S, free_port, get_status, panel_serve_command, port_open  # noqa: E402
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
         "--disable-component-update", "--disable-sync"]
@@ -59,27 +60,23 @@ STATUS_RE = re.compile(r"update #(\d+): design (\d+) ms · stability (?:(\d+) ms
                        r"total (\d+) ms · R = ([0-9.eE+-]+) · change → applied (\d+|nan) ms")
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def start_server(port: int):
-    cmd = [sys.executable, "-m", "panel", "serve", "app", "--address", "127.0.0.1", "--port", str(port),
-           f"--allow-websocket-origin=127.0.0.1:{port}"]
+    """``panel serve app`` on ``port``: poll the port, then one patient GET /app
+    (``tests/server_helpers.py``: never retry GET /app on a short timeout)."""
+    cmd = panel_serve_command(port)
     log_path = os.environ.get("GCS_BENCH_SERVER_LOG")  # where the server's output goes (default: dropped)
     out = open(log_path, "wb") if log_path else subprocess.DEVNULL
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if urllib.request.urlopen(f"http://127.0.0.1:{port}/app", timeout=30).status == 200:
-                return proc
-        except OSError:
-            time.sleep(0.3)
-    proc.kill()
-    raise RuntimeError("the app did not start")
+    while not port_open(port):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise RuntimeError("the app did not open its port")
+        time.sleep(0.1)
+    if get_status(f"http://127.0.0.1:{port}/app", FIRST_PAGE_TIMEOUT_S) != 200:
+        proc.kill()
+        raise RuntimeError("the app did not answer GET /app")
+    return proc
 
 
 # ----------------------------------------------------------------------------- in process
@@ -91,7 +88,7 @@ def bench_in_process(n: int = 15) -> dict:
 
     app = build_app()
     st = app._gcs_state
-    for v in app._gcs_views:  # every view shown: the worst case
+    for v in app._gcs_tabs.all_views():  # every view built and shown: the worst case
         v.show()
     st.run_performance(instants=[st.design_result.lq.t_design_s])
     st.pin()
