@@ -47,7 +47,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "tests" / "app"))
 sys.path.insert(0, str(ROOT))
 
-from bench_startup import export_rev, tree_env  # noqa: E402
+from bench_startup import tree_env, trees_to_measure  # noqa: E402
 from server_helpers import free_port, port_open, process_cpu_s, serve_command, stop  # noqa: E402
 from ws_client import WsSession  # noqa: E402
 
@@ -203,10 +203,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="gcs_bench_sessions_"))
     try:
-        trees = {}
-        if args.before:
-            trees["before"] = export_rev(args.before, work / "before")
-        trees["after"] = ROOT
+        trees = trees_to_measure(args.before, work)
         figs = {name: run_tree(name, tree, args, work) for name, tree in trees.items()}
     finally:
         shutil.rmtree(work, ignore_errors=True)

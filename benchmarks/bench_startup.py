@@ -57,6 +57,13 @@ def export_rev(rev: str, dest: Path) -> Path:
     return dest
 
 
+def trees_to_measure(before: str | None, work: Path) -> dict:
+    """{"before": the exported tree of commit ``before`` (when given), "after": this tree}."""
+    trees = {"before": export_rev(before, work / "before")} if before else {}
+    trees["after"] = ROOT
+    return trees
+
+
 def tree_env(tree: Path, **extra) -> dict:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PYTHONPATH"] = str(tree)
@@ -153,10 +160,7 @@ def main(argv=None) -> int:
 
     work = Path(tempfile.mkdtemp(prefix="gcs_bench_startup_"))
     try:
-        trees = {}
-        if args.before:
-            trees["before"] = export_rev(args.before, work / "before")
-        trees["after"] = ROOT
+        trees = trees_to_measure(args.before, work)
         fig = cli_figures(trees, args.repeat, work)
         if not args.no_cold:
             fig.update(cold_figures(trees, args.cold_repeat, work))
