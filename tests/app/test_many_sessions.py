@@ -125,5 +125,11 @@ def test_num_procs_2_serves_two_sessions_each_with_its_own_design(warm, tmp_path
         import psutil
 
         workers = psutil.Process(served.proc.pid).children()
-        assert len(workers) == 2, workers  # Tornado forked two server processes sharing the port
-        run_sessions(served.base_url, n=2, changes=3)
+        try:
+            assert len(workers) == 2, workers  # Tornado forked two server processes sharing the port
+            run_sessions(served.base_url, n=2, changes=3)
+        finally:  # the forked workers outlive a terminated parent: stop them too
+            for w in workers:
+                w.terminate()
+            for w in psutil.wait_procs(workers, timeout=10)[1]:
+                w.kill()
