@@ -30,6 +30,7 @@ from gcs_core.project import Project
 from gcs_core.report import ResultBundle, build_report, render
 from gcs_core.simulation import SimulationResult, parse_scenario, performance, simulate_batch
 from gcs_core.stability import StabilityResult, analyze
+from gcs_core.stability.analysis import with_mode_worst_case
 
 from .throttle import LatestWins
 
@@ -159,6 +160,9 @@ class DesignRequest:
     gain_edits: tuple
     with_stability: bool
     t_submit: float = 0.0
+    #: add the worst case over ``analysis.mode_dispersions`` (about one analysis per box sample
+    #: and mode: seconds on the samples, so off on the live path unless the user asks)
+    with_mode_worst: bool = False
 
 
 @dataclass(frozen=True)
@@ -183,7 +187,7 @@ def compute_design(request: DesignRequest) -> DesignComputed:
     stability, error = None, None
     if request.with_stability:
         try:
-            stability = analyze(design_result)
+            stability = analyze(design_result, mode_dispersions=request.with_mode_worst)
         except InputError as exc:
             error = str(exc)
         except Exception as exc:  # a bug in the analysis must not kill the design views
@@ -330,7 +334,12 @@ class ReportFiles:
 def build_report_files(req: ReportRequest) -> ReportFiles:
     """The HTML and PDF design report."""
     check = req.check or (lambda: None)
-    stability = req.stability if req.stability is not None else analyze(req.design_result)
+    stability = req.stability
+    if stability is None:
+        stability = analyze(req.design_result)
+    elif stability.mode_worst is None:  # the live analysis skips the boxes; the report always has them
+        stability = with_mode_worst_case(stability, req.design_result.project,
+                                         frequency_range=req.design_result.project.analysis.frequency_range)
     check()
     sims = [r.sim for r in req.runs] or None
     report = build_report(ResultBundle(req.design_result, stability, sims), compute=False)

@@ -110,6 +110,9 @@ class ProjectState(param.Parameterized):
     saved_text = param.String(default="", doc="the project JSON as last saved or loaded")
     modified = param.Boolean(default=False, doc="unsaved changes")
     want_stability = param.Boolean(default=True, doc="compute the stability analysis in the chain")
+    want_mode_worst = param.Boolean(default=False, doc=(
+        "add the worst case over analysis.mode_dispersions to the chain's analysis (about one analysis "
+        "per box sample and mode; reports always include it)"))
     timing = param.Dict(default={}, doc="server time of the last update [ms]")
     version = param.Integer(default=0, doc="incremented by every applied update")
     pending = param.Boolean(default=False, doc="a newer Q/R request waits or computes")
@@ -408,7 +411,8 @@ class ProjectState(param.Parameterized):
     def request_update(self) -> None:
         """Submit the current inputs to the recompute chain (latest wins)."""
         self._design_job.submit(DesignRequest(self._epoch, self.project, self.database, self.gain_edits,
-                                          self.want_stability, time.perf_counter()))
+                                              self.want_stability, time.perf_counter(),
+                                              with_mode_worst=self.want_mode_worst))
 
     def _design_updates(self, computed: DesignComputed) -> dict:
         """Apply a result of the chain (the design views update here); the timing comes back as
@@ -442,6 +446,14 @@ class ProjectState(param.Parameterized):
         if self.database is None or self.project is None:
             return None
         return self.database.max_qalpha_time(window=schedule_window(self.project))
+
+    def set_mode_worst(self, on: bool) -> None:
+        """Add (or drop) the worst case over the project's ``analysis.mode_dispersions`` in the
+        chain's analysis, and recompute."""
+        if bool(on) != self.want_mode_worst:
+            self.want_mode_worst = bool(on)
+            if self.want_stability and self.design_result is not None:
+                self.request_update()
 
     def ensure_stability(self) -> None:
         """Turn the stability analysis on in the chain and compute it now if the current design has

@@ -150,6 +150,11 @@ class StabilityView(TabView):
             plots.finish_legend(f, "top_right")
         self.margin_note = markdown("", sizing_mode="stretch_width", margin=(0, 5),
                                             styles={"font-size": "11px"})
+        self.mode_worst = pn.widgets.Checkbox(
+            label="worst case over the mode boxes (analysis.mode_dispersions; about one analysis per box "
+                 "sample and mode: slower; reports always include it)",
+            value=s.want_mode_worst, css_classes=["gcs-mode-worst"], margin=(0, 5))
+        self.mode_worst.param.watch(guarded(s, "mode boxes")(lambda e: s.set_mode_worst(e.new)), "value")
 
         self.src_grid.data = plots.nichols_grid()
         self._rl_cache = (None, None)
@@ -161,7 +166,8 @@ class StabilityView(TabView):
             pn.Row(self.time, self.jump, sizing_mode="stretch_width"),
             self.verdict,
             pn.Row(bokeh(nic), bokeh(pz), sizing_mode="stretch_width"),
-            pn.Row(pn.Column(bokeh(fg), bokeh(fp), bokeh(ff), self.margin_note, sizing_mode="stretch_width"),
+            pn.Row(pn.Column(bokeh(fg), bokeh(fp), bokeh(ff), self.mode_worst, self.margin_note,
+                             sizing_mode="stretch_width"),
                    bokeh(rl), sizing_mode="stretch_width"),
             sizing_mode="stretch_width",
         )
@@ -255,8 +261,11 @@ class StabilityView(TabView):
                    '<b style="color:#D62728">FAIL</b> ' + "; ".join(
             f"<b>{html_text(k)}</b> fails at {v.size} instant(s)" for k, v in fails.items()))
         self.verdict.object = f"{verdict} — {html_text(st.summary().split(';')[0])}"
+        boxes = bool(self.state.project.analysis.mode_dispersions)
+        self.mode_worst.visible = boxes
         box = ("; shaded band from each mode's nominal peak to its worst case over analysis.mode_dispersions, "
-               "red triangles where that worst case fails" if st.mode_worst is not None else "")
+               "red triangles where that worst case fails" if st.mode_worst is not None else
+               "; the worst case over the mode boxes is off (tick it above)" if boxes else "")
         self.margin_note.object = (f"Requirement bands shaded red (gm ≥ {gm_req:g} dB, |pm| ≥ {pm_req or 0:g}°, "
                                    f"flex peak ≤ {fl:g} dB for gain stabilisation); red dots: failing instants{box}; "
                                    f"infinite margins drawn at {MARGIN_CEILING_DB:g} dB / {MARGIN_CEILING_DEG:g}°. "

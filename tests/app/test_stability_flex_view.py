@@ -1,5 +1,7 @@
 """The flex view of the Stability tab draws the worst case over each mode's box
-(``analysis.mode_dispersions``) as a band from the nominal peak to the worst-case peak."""
+(``analysis.mode_dispersions``) as a band from the nominal peak to the worst-case peak.  The live
+chain computes it only when the user ticks it (it costs about one analysis per box sample and
+mode); a report built in the app always has it."""
 
 import json
 
@@ -10,7 +12,7 @@ from app.views.stability import StabilityView
 from gcs_core.samples import sample_path
 
 
-def _state(boxes):
+def _state(boxes, worst=True):
     data = json.loads(sample_path("vls_pitch").read_text())
     data["database"]["physical"] = str(sample_path("vls_pitch").parent / data["database"]["physical"])
     if boxes is None:
@@ -20,6 +22,7 @@ def _state(boxes):
     s = ProjectState(doc=None, strict_paths=False)
     s.load_project_text(json.dumps(data))
     s.ensure_stability()
+    s.set_mode_worst(worst)
     return s
 
 
@@ -44,3 +47,18 @@ def test_no_band_without_a_box():
     assert s.stability.mode_worst is None and v.src_flex_worst == []
     labels = [getattr(i.label, "value", None) for i in v.ff.legend[0].items]
     assert "worst case fails" not in labels
+
+
+def test_the_live_chain_skips_the_boxes_until_asked_and_the_report_has_them():
+    from app.jobs import ReportRequest, build_report_files
+
+    s = _state([{"mode": 2, "frequency_pct": 10, "damping_factor": [0.5, 1.5]}], worst=False)
+    v = StabilityView(state=s)
+    assert s.stability.mode_worst is None and v.mode_worst.visible and not v.mode_worst.value
+    assert "off (tick it above)" in v.margin_note.object
+    files = build_report_files(ReportRequest(s.design_result, s.stability, ()))
+    assert b"stabilised over its box" in files.files["html"]
+    v.show()
+    v.mode_worst.value = True  # the checkbox turns it on in the chain
+    assert s.want_mode_worst and s.stability.mode_worst is not None
+    np.testing.assert_array_equal(v.src_flex_worst[1].data["hi"], s.stability.mode_worst.peak_db[:, 1])
