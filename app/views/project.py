@@ -10,6 +10,7 @@ import json
 import panel as pn
 
 from gcs_core.design.gains import format_integrator_off
+from gcs_core.digital.spec import describe_controller
 
 from ..usertext import download_name, md_text
 from .base import TabView, guarded, markdown
@@ -113,6 +114,7 @@ class ProjectView(TabView):
             f"| integrator off | {md_text(format_integrator_off(sch.get('integrator_off', [])))} |\n"
             f"| Q | {md_text(json.dumps(lq['Q']))} |\n| R | {lq['R']:.4g} |\n"
             f"| design time | {md_text(lq.get('design_time', 'max_qalpha'))} |\n"
+            f"| controller | {md_text(describe_controller(p.digital_controller))} |\n"
             f"| scenarios | {len(d.get('scenarios', []))} |\n"
         )
         self.json.object = d

@@ -9,6 +9,7 @@ import panel as pn
 from bokeh.events import Tap
 from bokeh.models import ColorBar, DataRange1d, HoverTool, LinearColorMapper, Range1d
 
+from gcs_core.digital.spec import describe_controller
 from gcs_core.stability import NicholsData, StabilityResult, root_locus
 
 from .. import palette
@@ -61,6 +62,28 @@ class StabilityView(TabView):
                                major_label_text_font_size="7pt"), "right")
         plots.finish_legend(pz, "top_left")
         self.pz = pz
+
+        # --- z-plane (a sampled controller, controller.sample_s): closed-loop poles and the unit circle
+        self.src_zpoles = plots.source("stab_z_poles", re=[], im=[], t=[])
+        self.src_sel_zpoles = plots.source("stab_selected_z_poles", re=[], im=[])
+        zp = plots.time_figure("Closed-loop poles in the z-plane, all instants (colour = time)", "imaginary part",
+                               x_label="real part", height=360, match_aspect=True)
+        theta = np.linspace(0.0, 2.0 * np.pi, 361)
+        zp.line(np.cos(theta), np.sin(theta), line_color=palette.FAIL, line_width=1, line_alpha=0.7,
+                legend_label="unit circle |z| = 1")
+        zp.scatter("re", "im", source=self.src_zpoles, marker="x", size=6, line_color=cmap, legend_label="poles")
+        zp.scatter("re", "im", source=self.src_sel_zpoles, marker="x", size=12, line_width=3, color=palette.SELECTED,
+                   legend_label="selected instant")
+        zp.x_range = Range1d(-1.15, 1.15)
+        zp.y_range = Range1d(-1.15, 1.15)
+        plots.finish_legend(zp, "top_left")
+        zp.visible = False
+        self.zp = zp
+        self.plane = pn.widgets.RadioButtonGroup(options=["s-plane", "z-plane"], value="s-plane", visible=False,
+                                                 css_classes=["gcs-stab-plane"], margin=(0, 5))
+        self.plane.param.watch(guarded(s, "pole map")(lambda e: self._show_plane(e.new)), "value")
+        self.digital_note = markdown("", sizing_mode="stretch_width", margin=(0, 5), styles={"font-size": "11px"},
+                                     visible=False)
 
         # --- root locus
         self.src_rl = plots.source("stab_root_locus", re=[], im=[], logk=[])
@@ -127,6 +150,13 @@ class StabilityView(TabView):
         plots.line(fg, self.src_m, "t", "gm_low", "gm_low", "gm_low")
         plots.line(fg, self.src_m, "t", "gm_high", "gm_high", "gm_high")
         plots.line(fp, self.src_m, "t", "pm", "pm", "|pm|")
+        #: the sampled-data margins (controller.sample_s), hidden for a continuous controller
+        self.src_md = plots.source("stab_margins_sampled", t=[], gm_low=[], gm_high=[], pm=[])
+        self._sampled_lines = [plots.line(fg, self.src_md, "t", "gm_low", "gm_low", "gm_low sampled", width=1.5,
+                                          dash="dashed"),
+                               plots.line(fg, self.src_md, "t", "gm_high", "gm_high", "gm_high sampled", width=1.5,
+                                          dash="dashed"),
+                               plots.line(fp, self.src_md, "t", "pm", "pm", "|pm| sampled", width=1.5, dash="dashed")]
         for f, k in ((fg, "gm_low"), (fg, "gm_high"), (fp, "pm"), (ff, "flex")):
             kw = {"legend_label": "failing instant"} if k in ("gm_low", "pm", "flex") else {}
             f.scatter("t", "y", source=self.src_fail[k], color=palette.FAIL, size=4, **kw)
@@ -165,7 +195,9 @@ class StabilityView(TabView):
         self._layout = pn.Column(
             pn.Row(self.time, self.jump, sizing_mode="stretch_width"),
             self.verdict,
-            pn.Row(bokeh(nic), bokeh(pz), sizing_mode="stretch_width"),
+            self.digital_note,
+            pn.Row(bokeh(nic), pn.Column(self.plane, bokeh(pz), bokeh(zp), sizing_mode="stretch_width"),
+                   sizing_mode="stretch_width"),
             pn.Row(pn.Column(bokeh(fg), bokeh(fp), bokeh(ff), self.mode_worst, self.margin_note,
                              sizing_mode="stretch_width"),
                    bokeh(rl), sizing_mode="stretch_width"),
@@ -254,6 +286,7 @@ class StabilityView(TabView):
             hi = max(float(peaks.max()), fl if fl is not None else 0.0) + 5
             self.ff.y_range.update(start=max(lo, -100.0), end=min(hi, 60.0))
         self.src_fail["flex"].data = {"t": fails_t, "y": fails_y}
+        self._update_digital(st)
         self.src_events.data = plots.events_data(design_result.events)
         # verdict and jumps
         fails = st.failures()
@@ -341,6 +374,46 @@ class StabilityView(TabView):
         self.pz.x_range.update(start=-r, end=0.3 * r)
         self.pz.y_range.update(start=-r, end=r)
 
+    def _show_plane(self, plane: str) -> None:
+        self.pz.visible = plane == "s-plane"
+        self.zp.visible = plane == "z-plane"
+
+    def _update_digital(self, st: StabilityResult) -> None:
+        """The sampled-data views (controller.sample_s): sampled margins over the continuous ones,
+        the z-plane pole map, the rate, the verdict and the folded bending modes."""
+        d = st.discrete
+        sampled = d is not None
+        for r in self._sampled_lines:
+            r.visible = sampled
+        self.plane.visible = self.digital_note.visible = sampled
+        if not sampled:
+            self.src_md.data = {"t": [], "gm_low": [], "gm_high": [], "pm": []}
+            self.src_zpoles.data = {"re": [], "im": [], "t": []}
+            self.plane.value = "s-plane"
+            self._show_plane("s-plane")
+            return
+        self.src_md.data = {"t": d.t_s, "gm_low": finite_or(d.gm_low_db, MARGIN_CEILING_DB),
+                            "gm_high": finite_or(d.gm_high_db, MARGIN_CEILING_DB),
+                            "pm": finite_or(np.abs(d.pm_deg), MARGIN_CEILING_DEG)}
+        keep = ~d.poles_hidden
+        tt = np.broadcast_to(d.t_s[:, None], d.poles.shape)
+        self.src_zpoles.data = {"re": d.poles.real[keep], "im": d.poles.imag[keep], "t": tt[keep]}
+        spec = self.state.project.digital_controller
+        f = d.flex
+        rows = []
+        for j in range(f.aliased.shape[1]):
+            a = np.asarray(f.aliased[:, j], bool)
+            if np.any(a):
+                rows.append(f"| mode {j + 1} | {d.t_s[a][0]:g} – {d.t_s[a][-1]:g} s ({int(a.sum())} instants) | "
+                            f"{np.min(f.apparent_rad_s[a, j]):.4g} – {np.max(f.apparent_rad_s[a, j]):.4g} rad/s | "
+                            f"{np.max(f.gain_db[a, j]):.3g} dB |")
+        aliasing = ("\n\n**Aliasing** (bending modes above the Nyquist frequency, folded into (0, π/T]):\n\n"
+                    "| mode | when | folded frequency | largest loop gain there |\n|---|---|---|---|\n"
+                    + "\n".join(rows)) if rows else " No bending mode is above the Nyquist frequency."
+        self.digital_note.object = (f"**Digital controller**: {describe_controller(spec)}.  "
+                                    f"**Sampled-data loop**: {d.summary()}.  Dashed lines on the margin plots: "
+                                    "the sampled margins." + aliasing)
+
     def _nichols(self, st: StabilityResult) -> NicholsData:
         """The Nichols data of ``st``, computed once per stability result."""
         if self._nichols_cache[0] is not st:
@@ -358,6 +431,9 @@ class StabilityView(TabView):
             self.time.value = t
         keep = ~st.poles_hidden[i]
         self.src_sel_poles.data = {"re": st.poles[i, keep].real, "im": st.poles[i, keep].imag}
+        if st.discrete is not None:
+            dk = ~st.discrete.poles_hidden[i]
+            self.src_sel_zpoles.data = {"re": st.discrete.poles[i, dk].real, "im": st.discrete.poles[i, dk].imag}
         if st.zeros is not None:
             zv = st.zeros_valid[i] & np.isfinite(st.zeros[i])
             self.src_sel_zeros.data = {"re": st.zeros[i, zv].real, "im": st.zeros[i, zv].imag}

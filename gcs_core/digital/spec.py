@@ -28,7 +28,8 @@ from ..errors import InputError
 from ..tables import did_you_mean
 from .sections import METHODS, ContinuousSection, DiscreteSection, discretize_section, lowpass_section
 
-__all__ = ["DigitalControllerSpec", "AntiAliasSpec", "parse_digital_controller", "split_delay", "BLOCKS",
+__all__ = ["DigitalControllerSpec", "AntiAliasSpec", "parse_digital_controller", "describe_controller",
+           "split_delay", "BLOCKS",
            "INTEGRATOR_FORMS", "SENSORS", "CONTROLLER_KEYS"]
 
 #: Blocks that ``discretization`` may name.
@@ -247,3 +248,16 @@ def parse_digital_controller(controller: dict | None, source: str = "project") -
         return None
     return DigitalControllerSpec(T, MappingProxyType(methods), MappingProxyType(prewarp), integrator,
                                  min(delay, T), MappingProxyType(anti_alias), source)
+
+
+def describe_controller(spec: DigitalControllerSpec | None) -> str:
+    """One line for summaries: ``"continuous"`` or the rate, the discretisation of each block, the
+    integrator form and the computation delay (display units: ms, Hz)."""
+    if spec is None:
+        return "continuous (no controller.sample_s)"
+    T = spec.sample_s
+    methods = set(spec.methods.values())
+    disc = next(iter(methods)) if len(methods) == 1 else ", ".join(f"{b} {m}" for b, m in spec.methods.items())
+    aa = f", anti-alias on {', '.join(spec.anti_alias)}" if spec.anti_alias else ""
+    return (f"sampled at T = {T * 1e3:g} ms ({1.0 / T:g} Hz), {disc}, integrator {spec.integrator.replace('_', ' ')}, "
+            f"computation delay {spec.compute_delay_s * 1e3:g} ms{aa}")
