@@ -74,8 +74,9 @@ class StabilityView(TabView):
         zp.scatter("re", "im", source=self.src_zpoles, marker="x", size=6, line_color=cmap, legend_label="poles")
         zp.scatter("re", "im", source=self.src_sel_zpoles, marker="x", size=12, line_width=3, color=palette.SELECTED,
                    legend_label="selected instant")
-        zp.x_range = Range1d(-1.15, 1.15)
-        zp.y_range = Range1d(-1.15, 1.15)
+        # data ranges (the circle is always in them) so that match_aspect keeps the circle round
+        zp.x_range = DataRange1d(range_padding=0.08)
+        zp.y_range = DataRange1d(range_padding=0.08)
         plots.finish_legend(zp, "top_left")
         zp.visible = False
         self.zp = zp
