@@ -19,11 +19,13 @@ with the same operation order, in float64:
    interpolated linearly to those of its last step, updated every ``iopt[I_BLEND_EVERY]`` steps
    at the weight of the group's middle step (``segments.blend_weights``): the plant follows its
    data to second order within a segment;
-6. C block (continuous FOH, or sampled ZOH updated at its ticks) with the gains of the step
-   (or tick) k + 1, ``gains[k + 1] = (KP, KI, KD, on)``: the block's discrete matrices are
-   linear in the gains (``simulator._c_units``), Φ = Φ0 + KI·Φ_I and
-   G = on·G_on + KP·G_P + KD·G_D + KI·G_I, so they are combined per step from the segment's unit
-   matrices;
+6. C block with the gains of the step k + 1, ``gains[k + 1] = (KP, KI, KD, on)``: continuous
+   (FOH) — the block's discrete matrices are linear in the gains (``simulator._c_units``),
+   Φ = Φ0 + KI·Φ_I and G = on·G_on + KP·G_P + KD·G_D + KI·G_I, so they are combined per step
+   from the segment's unit matrices — or sampled: at the ticks only, the difference equations of
+   ``gcs_core.digital.DigitalController.step`` line for line (integrator with c = ``fopt[F_C_INT]``,
+   Direct Form II transposed sections), with the coefficients of the tick (``dgain``, ``dsec``),
+   the command held in between;
 7. recording, maxima (and the largest |β − β_trim|), divergence check (every ``check_every``
    steps: a diverged run is stopped and kept at rest).
 
@@ -50,7 +52,7 @@ I_HAS_ACT, I_HAS_RATE, I_SAMPLED, I_M_TICK, I_NONLINEAR, I_HAS_WIND, I_HAS_BIAS,
     I_ADD_ATT, I_ADD_GYRO, I_SCALE_ATT, I_SCALE_GYRO, I_SCALE_FROM_ATT, I_SCALE_FROM_GYRO, \
     I_STUCK_ATT, I_STUCK_GYRO, I_HAS_DIST, I_HAS_TRIM, I_BLEND, I_BLEND_EVERY, N_IOPT = range(28)
 # float options (fopt)
-F_LIM, F_RATE_LIM, F_RATE_DT, F_BACKLASH, F_DEAD, F_THETA_DIV, N_FOPT = range(7)
+F_LIM, F_RATE_LIM, F_RATE_DT, F_BACKLASH, F_DEAD, F_THETA_DIV, F_TS, F_C_INT, N_FOPT = range(9)
 # per-run float state (sv)
 S_UC, S_BETA_ACT, S_BETA, S_BETA_BL, S_DELTA0, S_MAX_BETA, S_MAX_RATE, S_SAT, S_DIV_AT, \
     S_HELD_ATT, S_HELD_GYRO, S_MAX_DYN, N_SV = range(13)
@@ -124,7 +126,7 @@ def _fault(val, k, r, add, has_add, sc, has_scale, scale_from, stuck_from, sv, i
 
 @njit(cache=True)
 def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-                 gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
+                 dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
                  sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
     """Advance run ``r`` over the steps k0 … k1 − 1 (see :func:`advance` for the arguments)."""
     nx = x.shape[1]
@@ -167,6 +169,9 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
     backlash = fopt[F_BACKLASH]
     dead = fopt[F_DEAD]
     theta_div = fopt[F_THETA_DIV]
+    Ts = fopt[F_TS]
+    cT = fopt[F_C_INT] * Ts
+    n_sec = dsec.shape[1]
     g = r if G > 1 else 0
     ra = r if n_aw > 1 else 0
     rd = r if n_ds > 1 else 0
@@ -233,12 +238,13 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
             for m in range(10):
                 for i in range(nx):
                     gb[m, i] = ga[m, i] + wb * gd[m, i]
-            for i in range(nc):
-                cCb[i] = cCn[i] + wb * dcCn[i]
-                for j in range(nc):
-                    cPb[i, j] = cPhi[i, j] + wb * dcPhi[i, j]
-                for m in range(7):
-                    cUb[m, i] = cU[m, i] + wb * dcU[m, i]
+            if not sampled:
+                for i in range(nc):
+                    cCb[i] = cCn[i] + wb * dcCn[i]
+                    for j in range(nc):
+                        cPb[i, j] = cPhi[i, j] + wb * dcPhi[i, j]
+                    for m in range(7):
+                        cUb[m, i] = cU[m, i] + wb * dcU[m, i]
         # ---- delay line: u_d at k and k + 1 ----
         # logical buffer index i is stored at i % L; w = pad + k + 1 (this step's write)
         p0 = _wrap(w - 1 - n0, L)          # b0 = pad + k − n0
@@ -355,22 +361,22 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
         on = gains[k + 1, 3]
         if sampled:
             c_tick += 1
-            if c_tick == m_tick:
+            if c_tick == m_tick:  # DigitalController.step, row jt
                 c_tick = 0
+                jt = (k + 1) // m_tick
                 e1 = tr1 - m1a
-                xi = xcv[0]
-                s = ki * xi
-                for j in range(1, nc):
-                    s += xcv[j] * cCb[j]
-                u_c = (s + kp * e1) - kd * m1g
-                xcn[0] = xi + on * (cxi[0] * e1)
-                for i in range(1, nc):
-                    s = 0.0
-                    for j in range(1, nc):
-                        s += xcv[j] * cPb[i, j]
-                    xcn[i] = ((s + ki * xi * cUb[0, i]) + (kp * cUb[1, i] + ki * cUb[3, i]) * e1) + kd * (cUb[5, i] * m1g)
-                for i in range(nc):
-                    xcv[i] = xcn[i]
+                ei = e1 * dgain[jt, 3]
+                s = xcv[0]
+                v = dgain[jt, 0] * e1 + dgain[jt, 1] * (s + cT * ei) - dgain[jt, 2] * m1g
+                xcv[0] = s + Ts * ei
+                for q in range(n_sec):
+                    i1 = 1 + 2 * q
+                    yq = dsec[jt, q, 0] * v + xcv[i1]
+                    s1 = dsec[jt, q, 1] * v - dsec[jt, q, 3] * yq + xcv[i1 + 1]
+                    xcv[i1 + 1] = dsec[jt, q, 2] * v - dsec[jt, q, 4] * yq
+                    xcv[i1] = s1
+                    v = yq
+                u_c = v
         else:
             e0 = tr0 - m0a
             e1 = tr1 - m1a
@@ -448,7 +454,7 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
 
 @njit(cache=True, nogil=True)
 def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-            gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att, sc_gyro,
+            dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att, sc_gyro,
             iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
     """Advance the runs r0 … r1 − 1 over the steps k0 … k1 − 1 (one parameter segment).
 
@@ -459,7 +465,10 @@ def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
     matrices of the segment's first step (``simulator._c_units``): ``cPhi`` (nc, nc) = Φ0, ``cU``
     (7, nc) rows Φ_I[:, ξ], G0_P, G1_P, G0_I, G1_I (θref columns), G0_D, G1_D (ω_m columns), ``cCn``
     (nc,) the notch output row, and ``dcPhi``, ``dcU``, ``dcCn`` their changes to the last step;
-    ``cxi`` (2,) the ξ row of G0_on, G1_on;
+    ``cxi`` (2,) the ξ row of G0_on, G1_on (continuous controller only; dummies when sampled);
+    ``dgain`` (n_ticks, 4) = (KP, KI, KD, on) and ``dsec`` (n_ticks, n_sections, 5) = (β0, β1, β2,
+    α1, α2) of each tick of a sampled controller (second-order sections, two states each after
+    the integrator's accumulator; dummies when continuous);
     ``gains`` (n_steps + 1, 4) = (KP, KI, KD, on) per step.  Signals: ``theta_ref``, ``t``
     (n_steps + 1,); ``alpha_w`` and ``dist`` (1 or n_runs, n_steps + 1); ``trim`` (1, n_steps + 1)
     the trim nozzle [rad].  Delay: ``n_d`` (n_runs,) whole steps, ``f_d`` (n_runs,) fraction.
@@ -470,7 +479,7 @@ def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
     """
     for r in range(r0, r1):
         _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-                     gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
+                     dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
                      sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz)
 
 

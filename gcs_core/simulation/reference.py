@@ -45,8 +45,10 @@ def reference_loop(loop) -> tuple:
     o = loop.opts
     seg_of_step, n_steps, t, theta_ref, alpha_w = (loop.seg_of_step, loop.n_steps, loop.t, loop.theta_ref,
                                                    loop.alpha_w)
-    (cu, cu_last), gains, dist, trim = loop.controller, loop.gains, loop.dist, loop.trim
-    h0, h1 = cu.xi
+    gains, dist, trim, ctrl = loop.gains, loop.dist, loop.trim, loop.digital
+    if loop.controller is not None:
+        cu, cu_last = loop.controller
+        h0, h1 = cu.xi
     faults, sensor_bias, n_d, f_d, pad = loop.faults, loop.sensor_bias, loop.n_d, loop.f_d, loop.pad
     progress = loop.progress
     r_theta, r_alpha, r_meas, r_cmd, r_noz = loop.rec
@@ -117,9 +119,10 @@ def reference_loop(loop) -> tuple:
                 g_ud0, g_ud1, g_d0, g_d1 = G0[0, :, 0], G1[0, :, 0], G0[0, :, 1], G1[0, :, 1]
                 g_w0, g_w1, g_t0, g_t1 = G0[0, :, 2], G1[0, :, 2], G0[0, :, 3], G1[0, :, 3]
                 CmT = Cm[0].T
-            nPhiT = (cu.Phi0[j] + wb * (cu_last.Phi0[j] - cu.Phi0[j]))[1:, 1:].T  # notch block (ξ decoupled in Φ0)
-            uI, uP0, uP1, uI0, uI1, uD0, uD1 = (row[1:] for row in cu.U[j] + wb * (cu_last.U[j] - cu.U[j]))
-            Cn = (cu.Cn[j] + wb * (cu_last.Cn[j] - cu.Cn[j]))[1:]
+            if not sampled:
+                nPhiT = (cu.Phi0[j] + wb * (cu_last.Phi0[j] - cu.Phi0[j]))[1:, 1:].T  # notch block (ξ decoupled)
+                uI, uP0, uP1, uI0, uI1, uD0, uD1 = (row[1:] for row in cu.U[j] + wb * (cu_last.U[j] - cu.U[j]))
+                Cn = (cu.Cn[j] + wb * (cu_last.Cn[j] - cu.Cn[j]))[1:]
             # delay line: u_d at k and k+1
             if same_delay:
                 n0, f0 = int(n_d[0]), float(f_d[0])
@@ -199,17 +202,13 @@ def reference_loop(loop) -> tuple:
             if fault_active:
                 meas1[:, 0] = faults.read(k + 1, "attitude", meas1[:, 0])
                 meas1[:, 1] = faults.read(k + 1, "rate_gyro", meas1[:, 1])
-            # ---- controller (gains of step k + 1; the unit matrices of simulator._c_units) ----
+            # ---- controller (sampled: gcs_core.digital at the tick; continuous: gains of step
+            # k + 1 and the unit matrices of simulator._c_units) ----
             kp, ki, kd, on = gains[k + 1]
             if sampled:
                 if (k + 1) % m_tick == 0:
-                    e1 = theta_ref[k + 1] - meas1[:, 0]
-                    xi = xc[:, 0].copy()
-                    u_c = ((ki * xi + xc[:, 1:] @ Cn) + kp * e1) - kd * meas1[:, 1]
-                    notch = (((xc[:, 1:] @ nPhiT + (ki * xi)[:, None] * uI) + e1[:, None] * (kp * uP0 + ki * uI0))
-                             + kd * (meas1[:, 1, None] * uD0))
-                    xc[:, 0] = xi + on * (h0 * e1)
-                    xc[:, 1:] = notch
+                    u_k = np.stack([np.full(n_runs, theta_ref[k + 1]), meas1[:, 0], meas1[:, 1]], axis=1)
+                    xc, u_c = ctrl.step(xc, u_k, (k + 1) // m_tick)
             else:
                 e0 = theta_ref[k] - meas0[:, 0]
                 e1 = theta_ref[k + 1] - meas1[:, 0]

@@ -17,9 +17,12 @@ Structure of one integration step k → k+1 (fixed step dt, every run of the bat
 * **Nonlinearities** between the linear blocks at every step: the actuator state is clamped
   (rate ±max_rate, position ±max_deflection) and the nozzle angle β = backlash(dead zone(β_act));
   the plant sees the difference δ = β − β_act through its own input (first-order hold).
-* **Sampled controller** (``controller.sample_s``): the C block is discretised with a ZOH at
-  the controller period, updated at its ticks only, its output held; dt divides the period and
-  the delay is rounded to a multiple of dt.
+* **Sampled controller** (``controller.sample_s``): the difference equations of
+  :mod:`gcs_core.digital` (:mod:`.sampled`: PI + rate with the project's integrator form, the
+  notch discretised by the project's method, gains and notch per tick), run at the ticks only;
+  the command is held, so it enters the delay line as a staircase.  dt divides the period and,
+  when it can, the delay τ_c + τ_a (compute plus actuator delay; else it is rounded to dt, with a
+  warning).  The continuous anti-alias filters of ``controller.anti_alias`` are P-block states.
 * **Time-varying plant** piecewise constant per *parameter segment* (:mod:`.segments`: edges at
   the events, integrator-off edges and scenario times, refined where the plant data change
   fast), evaluated at the segment mid-point from the database interpolated linearly.  A
@@ -53,6 +56,7 @@ from ..model.statespace import plant_statespace
 from .disturbance import disturbance_moment, trim_nozzle
 from .expm import expm_stacked
 from .faults import fault_plan
+from .sampled import digital_spec, sampled_controller, steps_per_period
 from .scenario import Scenario
 from .segments import DEFAULT_MAX_S, DEFAULT_TOL, blend_weights, segment_steps
 from .wind import distance_flown, wind_angle_of_attack
@@ -274,15 +278,19 @@ class _Blocks:
     B: np.ndarray
 
 
-def _p_block(model, act_omega, act_zeta, gyro, has_act, dt):
+def _p_block(model, act_omega, act_zeta, gyro, has_act, dt, anti_alias=None):
     """Continuous P block from a LoopModel (flattened instants) → discrete :class:`_Blocks`.
     Inputs :data:`P_INPUTS`: the delayed command u_d, the nozzle correction δ = β − β_act, the
-    wind angle α_w (the plant's wind column) and the disturbance moment d [1/s²] added to q̇."""
+    wind angle α_w (the plant's wind column) and the disturbance moment d [1/s²] added to q̇.
+    ``anti_alias`` (sensor → :class:`~gcs_core.digital.AntiAliasSpec`, the sampled controller's
+    ``controller.anti_alias``): each filter's states follow the gyro's, and the sensor row reads
+    the filter's output."""
     ps = plant_statespace(model)
     n, npl = ps.A.shape[0], ps.A.shape[1]
     na = 2 if has_act else 0
     ng = 2 if gyro is not None else 0
-    nx = na + npl + ng
+    aa = [(i, anti_alias[s]) for i, s in enumerate(("attitude", "rate_gyro")) if anti_alias and s in anti_alias]
+    nx = na + npl + ng + sum(f.order for _, f in aa)
     A = np.zeros((n, nx, nx))
     B = np.zeros((n, nx, len(P_INPUTS)))
     pl = slice(na, na + npl)
@@ -310,6 +318,21 @@ def _p_block(model, act_omega, act_zeta, gyro, has_act, dt):
         A[:, g0 + 1, g0 + 1] = -2.0 * gyro.zeta * gyro.omega
         C[:, 1, :] = 0.0
         C[:, 1, g0] = 1.0
+    j = na + npl + ng
+    for row, f in aa:  # AA(s) = ω/(s + ω) or ω²/(s² + 2ζω s + ω²) on that sensor's reading
+        raw = C[:, row, :].copy()
+        w = f.omega_rad_s
+        if f.order == 1:
+            A[:, j, :] += w * raw
+            A[:, j, j] -= w
+        else:
+            A[:, j, j + 1] = 1.0
+            A[:, j + 1, :] += w * w * raw
+            A[:, j + 1, j] -= w * w
+            A[:, j + 1, j + 1] -= 2.0 * f.zeta * w
+        C[:, row, :] = 0.0
+        C[:, row, j] = 1.0
+        j += f.order
     Phi, G0, G1 = foh_discretize(A, B, dt)
     return _Blocks(Phi, G0, G1, C, A, B)
 
@@ -440,7 +463,9 @@ def _model_blocks(design_result, scen, t_eval, runs_sub, dt, plant, bending):
     if act is not None:
         om = act.omega * np.repeat(runs_sub.actuator_omega_scale, n_seg)
         ze = np.full(om.shape, act.zeta)
-    return _p_block(model, om, ze, project.rate_gyro, act is not None, dt), model
+    spec = digital_spec(project)
+    return _p_block(model, om, ze, project.rate_gyro, act is not None, dt,
+                    spec.anti_alias if spec is not None else None), model
 
 
 def _per_step(segs, first, last) -> np.ndarray:
@@ -474,14 +499,17 @@ def _breakpoints(design_result, scen: Scenario, shifts, windows) -> list[float]:
 
 
 def _step_grid(project, scen: Scenario):
-    """(dt, n_steps, delay, sampled period, m) with dt adjusted to the delay / the controller."""
+    """(dt, n_steps, actuator delay, sampled period or None, m steps per period) with dt adjusted
+    to the delay / the controller (:func:`.sampled.steps_per_period`: dt divides T and, when it
+    can, the compute + actuator delay)."""
     act = project.actuator
     tau = act.delay if act is not None else 0.0
-    Ts = project.controller_sample_s
+    spec = digital_spec(project)
+    Ts = spec.sample_s if spec is not None else None
     dt = scen.dt
     m = 1
     if Ts:
-        m = max(1, int(np.ceil(Ts / dt - 1e-9)))
+        m = steps_per_period(Ts, tau + spec.compute_delay_s, dt)
         dt = Ts / m
     elif 0.0 < tau < dt:
         dt = tau
@@ -514,7 +542,10 @@ class StepLoop:
     ``nx`` the P-block order; ``opts`` the flags and limits (``simulate_batch``); ``rec`` the
     record arrays (θ, α, [θ_m, ω_m], u_c, β), each (n_rec, n_runs[, 2]), filled in place;
     ``shared_blocks`` every segment's pair of P blocks at once when ``shared``; ``blend_every``
-    (n_seg,) the steps between two updates of the interpolated matrices.
+    (n_seg,) the steps between two updates of the interpolated matrices.  With a sampled
+    controller ``controller`` is None and ``digital`` is the
+    :class:`~gcs_core.digital.DigitalController` with one row per tick (ticks every
+    ``opts["m_tick"]`` steps); its state layout is that of ``xc``.
     """
 
     segment_blocks: object
@@ -541,6 +572,7 @@ class StepLoop:
     progress: object = None
     shared_blocks: tuple | None = None
     blend_every: np.ndarray | None = None
+    digital: object = None
 
 
 def _kernel_loop(loop: StepLoop):
@@ -550,7 +582,6 @@ def _kernel_loop(loop: StepLoop):
     from . import kernel
 
     n_runs, n_steps, opt, faults = loop.u_c.size, loop.n_steps, loop.opts, loop.faults
-    cu, cu_last = loop.controller
     dummy2, dummy1 = np.zeros((1, 1)), np.zeros(1)
     iopt = np.zeros(kernel.N_IOPT, dtype=np.int64)
     fopt = np.zeros(kernel.N_FOPT)
@@ -563,6 +594,7 @@ def _kernel_loop(loop: StepLoop):
     for key, name in ((kernel.F_LIM, "lim"), (kernel.F_RATE_LIM, "rate_lim"), (kernel.F_RATE_DT, "rate_dt"),
                       (kernel.F_BACKLASH, "backlash"), (kernel.F_DEAD, "dead"), (kernel.F_THETA_DIV, "theta_div")):
         fopt[key] = float(opt[name])
+    dgain, dsec = _kernel_digital(loop.digital, fopt)
     iopt[kernel.I_HAS_WIND] = loop.alpha_w is not None
     iopt[kernel.I_HAS_DIST] = loop.dist is not None
     iopt[kernel.I_HAS_TRIM] = loop.trim is not None
@@ -594,7 +626,15 @@ def _kernel_loop(loop: StepLoop):
     theta_ref, t, gains = _c64(loop.theta_ref), _c64(loop.t), _c64(loop.gains)
     n_dk, f_dk = _c64(loop.n_d, np.int64), _c64(loop.f_d)
     bias = _c64(loop.sensor_bias)
-    xi = _c64(cu.xi)
+    if loop.controller is not None:
+        cu, cu_last = loop.controller
+        xi = _c64(cu.xi)
+        cPhi0, cU, cCn = _c64(cu.Phi0), _c64(cu.U), _c64(cu.Cn)
+        dcPhi0, dcU, dcCn = _c64(cu_last.Phi0 - cu.Phi0), _c64(cu_last.U - cu.U), _c64(cu_last.Cn - cu.Cn)
+    else:  # sampled: the digital controller's arrays instead (dummies of the same ranks)
+        xi = dummy1
+        cPhi0, cU, cCn = np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), dummy2
+        dcPhi0, dcU, dcCn = cPhi0, cU, cCn
     seg_of_step = loop.seg_of_step
     starts = np.concatenate([[0], np.flatnonzero(np.diff(seg_of_step)) + 1])
     ends = np.append(starts[1:], n_steps)
@@ -605,10 +645,9 @@ def _kernel_loop(loop: StepLoop):
         return tuple(_c64(x) for x in a) + tuple(_c64(y - x) for x, y in zip(a, b))
 
     shared_all = kernel_arrays(*loop.shared_blocks) if loop.shared_blocks is not None else None
-    cPhi0, cU, cCn = _c64(cu.Phi0), _c64(cu.U), _c64(cu.Cn)
-    dcPhi0, dcU, dcCn = _c64(cu_last.Phi0 - cu.Phi0), _c64(cu_last.U - cu.U), _c64(cu_last.Cn - cu.Cn)
     for k0, k1 in zip(starts, ends):
         j = int(seg_of_step[k0])
+        jc = j if loop.controller is not None else 0
         if shared_all is not None:  # contiguous views of the precomputed arrays
             arrays = tuple(a[j:j + 1] for a in shared_all)
         else:
@@ -616,14 +655,33 @@ def _kernel_loop(loop: StepLoop):
         if loop.progress is not None:
             loop.progress(k0 / n_steps)
         iopt[kernel.I_BLEND_EVERY] = int(loop.blend_every[j])
-        kernel.advance_batch(n_runs, int(k0), int(k1), *arrays, cPhi0[j], cU[j], cCn[j], dcPhi0[j], dcU[j], dcCn[j],
-                             xi, gains, theta_ref, t, aw, dist, trim, n_dk, f_dk, bias, add["attitude"],
+        kernel.advance_batch(n_runs, int(k0), int(k1), *arrays, cPhi0[jc], cU[jc], cCn[jc], dcPhi0[jc], dcU[jc],
+                             dcCn[jc], xi, dgain, dsec, gains, theta_ref, t, aw, dist, trim, n_dk, f_dk, bias, add["attitude"],
                              add["rate_gyro"], sc["attitude"], sc["rate_gyro"], iopt, fopt, x, xc, meas0, ring, sv,
                              iv, *loop.rec)
     diverged = iv[:, kernel.V_DIVERGED] != 0
     diverged_at = np.where(diverged, sv[:, kernel.S_DIV_AT], np.nan)
     return (sv[:, kernel.S_MAX_BETA].copy(), sv[:, kernel.S_MAX_RATE].copy(), sv[:, kernel.S_MAX_DYN].copy(),
             sv[:, kernel.S_SAT].copy(), diverged, diverged_at, iv[:, kernel.V_DIV_IDX].copy())
+
+
+def _kernel_digital(ctrl, fopt):
+    """The sampled controller's coefficients as the kernel reads them: (n_ticks, 4) rows
+    (KP, KI, KD, on) and (n_ticks, n_sections, 5) rows (β0, β1, β2, α1, α2); the period and the
+    integrator's c go to ``fopt``.  Dummies for a continuous controller."""
+    from . import kernel
+
+    if ctrl is None:
+        return np.zeros((1, 4)), np.zeros((1, 0, 5))
+    if any(sec.order != 2 for sec in ctrl.sections):
+        raise ValueError("the simulator's kernel runs second-order controller sections only")
+    fopt[kernel.F_TS] = ctrl.sample_s
+    fopt[kernel.F_C_INT] = ctrl.feedthrough
+    dgain = np.stack([ctrl.KP, ctrl.KI, ctrl.KD, ctrl.integrator_on.astype(float)], axis=1)
+    dsec = np.zeros((ctrl.n, len(ctrl.sections), 5))
+    for q, sec in enumerate(ctrl.sections):
+        dsec[:, q, :3], dsec[:, q, 3:] = sec.beta, sec.alpha
+    return _c64(dgain), _c64(dsec)
 
 
 def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None, *,
@@ -690,8 +748,10 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
     warnings.extend(model0.warnings)
     act = project.actuator
     has_act = act is not None
+    spec = digital_spec(project)
     nx = (2 if has_act else 0) + (3 if model0.plant == "detailed" else 2) + 2 * model0.n_modes \
-        + (2 if project.rate_gyro is not None else 0)
+        + (2 if project.rate_gyro is not None else 0) \
+        + (sum(f.order for f in spec.anti_alias.values()) if spec is not None else 0)
     i_theta = 2 if has_act else 0
     i_alpha = (2 if has_act else 0) + (2 if model0.plant == "detailed" else 0)
 
@@ -699,22 +759,26 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
     tf_steps = scenario.flight_time(t)
     g = scheduled_gains(design_result, tf_steps)
     gains = np.stack([g.KP, g.KI, g.KD, g.integrator_on.astype(float)], axis=1)
-    # the notch of the loop model (constant, database columns or tracking the nominal bending mode)
-    notch = ((model0.notch_omega, model0.notch_zeta_zero, model0.notch_zeta_pole)
-             if model0.has_notch else None)
     sampled = bool(Ts)
-    cu2 = _c_units(notch, 2 * n_seg, Ts if sampled else dt, "zoh" if sampled else "foh")
-    cu = tuple(_CUnits(cu2.Phi0[sl], cu2.U[sl], cu2.Cn[sl], cu2.xi)
-               for sl in (slice(0, n_seg), slice(n_seg, 2 * n_seg)))
+    cu = ctrl = None
+    if sampled:  # the difference equations of gcs_core.digital, one row per tick (.sampled)
+        ctrl = sampled_controller(design_result, spec, tf_steps[::m_tick])
+    else:  # the notch of the loop model (constant, database columns or tracking the nominal bending mode)
+        notch = ((model0.notch_omega, model0.notch_zeta_zero, model0.notch_zeta_pole)
+                 if model0.has_notch else None)
+        cu2 = _c_units(notch, 2 * n_seg, dt, "foh")
+        cu = tuple(_CUnits(cu2.Phi0[sl], cu2.U[sl], cu2.Cn[sl], cu2.xi)
+                   for sl in (slice(0, n_seg), slice(n_seg, 2 * n_seg)))
 
     # ---- delay line ----------------------------------------------------------------------
     tau_r = tau * runs.actuator_delay_scale
-    if sampled:
+    if sampled:  # the held command leaves the computer τ_c after the tick
+        tau_r = tau_r + spec.compute_delay_s
         n_d = np.rint(tau_r / dt).astype(int)
         f_d = np.zeros(n_runs)
         err = np.max(np.abs(n_d * dt - tau_r)) if n_runs else 0.0
         if err > 1e-6:
-            warnings.append(f"the actuator delay is rounded to a multiple of dt = {dt * 1e3:.4g} ms "
+            warnings.append(f"the compute + actuator delay is rounded to a multiple of dt = {dt * 1e3:.4g} ms "
                             f"(error up to {err * 1e3:.3g} ms) with the sampled controller")
     else:
         n_d = np.floor(tau_r / dt + 1e-9).astype(int)
@@ -772,13 +836,13 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
     online = rec_every > 1
 
     # ---- first command and controller state (gains of t0, sensors at rest) ----------------
-    KP0, KI0, _, on0 = gains[0]
-    c0 = cu[0]
-    xc = np.zeros((n_runs, c0.Phi0.shape[-1]))
-    u_c = KP0 * theta_ref[0] + np.zeros(n_runs)
-    if sampled:  # tick at t0: advance the controller state over the first period
-        xc[:, 0] = on0 * (c0.xi[0] * theta_ref[0])
-        xc[:, 1:] = (KP0 * c0.U[0, 1, 1:] + KI0 * c0.U[0, 3, 1:]) * theta_ref[0]
+    if sampled:  # tick at t0, sensors at rest
+        u0 = np.zeros((n_runs, 3))
+        u0[:, 0] = theta_ref[0]
+        xc, u_c = ctrl.step(ctrl.initial_state(n_runs), u0, 0)
+    else:
+        xc = np.zeros((n_runs, cu[0].Phi0.shape[-1]))
+        u_c = gains[0, 0] * theta_ref[0] + np.zeros(n_runs)
     rec["theta_ref"][:] = theta_ref[rec_idx][None, :]
     if alpha_w is not None:
         rec["alpha_wind"][:] = np.broadcast_to(alpha_w[:, rec_idx], (n_runs, n_rec))
@@ -793,7 +857,7 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
                   i_alpha=i_alpha, check_every=64, lim=lim, rate_lim=rate_lim, rate_dt=rate_dt,
                   backlash=backlash, dead=dead, theta_div=THETA_DIVERGED_RAD),
         rec=(r_theta, r_alpha, r_meas, r_cmd, r_noz), progress=progress,
-        shared_blocks=p_shared if shared else None, blend_every=segs.every)
+        shared_blocks=p_shared if shared else None, blend_every=segs.every, digital=ctrl)
     if engine == "numba":
         max_beta, max_rate, max_dyn, sat_steps, diverged, diverged_at, div_idx = _kernel_loop(loop)
     else:

@@ -95,11 +95,14 @@ def test_integrator_is_held_in_the_window_and_resumes_after(synthetic_project):
         assert amp - np.interp(tt, t, th) == pytest.approx(pred, rel=0.2)
 
 
-def test_sampled_controller_matches_the_discrete_loop(synthetic_project):
-    """Controller at Ts = 20 ms with ZOH, rigid ideal loop: the sampled-data closed loop built
-    with python-control (plant c2d ZOH, ξ_{k+1} = ξ_k + Ts·e_k) gives the same samples."""
+@pytest.mark.parametrize("integrator, c", [("forward_euler", 0.0), ("backward_euler", 1.0), ("tustin", 0.5)])
+def test_sampled_controller_matches_the_discrete_loop(synthetic_project, integrator, c):
+    """Controller at Ts = 20 ms, rigid ideal loop: the sampled-data closed loop built with
+    python-control (plant c2d ZOH, accumulator s_{k+1} = s_k + Ts·e_k, ξ_k = s_k + c·Ts·e_k for
+    the integrator form) gives the same samples."""
     Ts = 0.02
-    design_result = design_of(synthetic_project({**RIGID_IDEAL, "controller": {"sample_s": Ts}}))
+    design_result = design_of(synthetic_project({**RIGID_IDEAL, "controller": {"sample_s": Ts,
+                                                                               "integrator": integrator}}))
     amp = 0.1
     sim = run(design_result, frozen_step(55.0, amp, duration=10.0, dt=0.002))
     _, _, _, p = rigid_closed_loop(design_result, 55.0)
@@ -107,10 +110,11 @@ def test_sampled_controller_matches_the_discrete_loop(synthetic_project):
     Bp = np.array([[0.0], [-p["Mb"]]])
     d = control.c2d(control.ss(Ap, Bp, np.eye(2), 0), Ts, "zoh")
     Ad, Bd = np.asarray(d.A), np.asarray(d.B)
-    # state [θ, θ̇, ξ], u_k = KP(r − θ_k) + KI ξ_k − KD θ̇_k, r = 1
-    K = np.array([[-p["KP"], -p["KD"], p["KI"]]])
+    # state [θ, θ̇, s], u_k = (KP + c·Ts·KI)(r − θ_k) + KI s_k − KD θ̇_k, r = 1
+    kp = p["KP"] + c * Ts * p["KI"]
+    K = np.array([[-kp, -p["KD"], p["KI"]]])
     A = np.block([[Ad + Bd @ K[:, :2], Bd * p["KI"]], [np.array([[-Ts, 0.0]]), np.ones((1, 1))]])
-    B = np.vstack([Bd * p["KP"], [[Ts]]])
+    B = np.vstack([Bd * kp, [[Ts]]])
     cl = control.ss(A, B, np.array([[1.0, 0.0, 0.0]]), 0, Ts)
     n = int(10.0 / Ts)
     y = control.step_response(cl, np.arange(n + 1) * Ts).outputs * np.deg2rad(amp)

@@ -135,14 +135,15 @@ def _table_gains(gains, windows, t):
     return np.interp(t, gains.t_s, gains.KP), KI, np.interp(t, gains.t_s, gains.KD), on
 
 
-@pytest.mark.parametrize("sample_s", [None, 0.01])
-def test_controller_uses_the_gain_table_at_each_step_or_sample(synthetic_project, sample_s):
+@pytest.mark.parametrize("sample_s, integrator", [(None, None), (0.01, "forward_euler"), (0.01, "tustin")])
+def test_controller_uses_the_gain_table_at_each_step_or_sample(synthetic_project, sample_s, integrator):
     """Rigid ideal loop without notch across an integrator-off edge (5 s) with an edited gain
     table: the recorded command is KP·e + KI·ξ − KD·ω_m with the table's gains at each step (or
-    tick), ξ the integral of the recorded e (trapezoids; forward Euler at the ticks)."""
+    tick), ξ the integral of the recorded e (trapezoids; at the ticks the accumulator of the
+    integrator form: forward Euler, or Tustin ξ_k = s_k + (T/2)·on_k·e_k)."""
     over = {**RIGID_IDEAL, "schedule.integrator_off": [[0.0, 5.0]]}
     if sample_s:
-        over["controller"] = {"sample_s": sample_s}
+        over["controller"] = {"sample_s": sample_s, "integrator": integrator}
     dr = _edited(design_of(synthetic_project(over)))
     sc = parse_scenario({"name": "s", "reference": {"type": "ramp", "rate_deg_s": 0.3, "amplitude_deg": 1.0,
                                                     "start_s": 3.0},
@@ -160,6 +161,8 @@ def test_controller_uses_the_gain_table_at_each_step_or_sample(synthetic_project
         m = int(round(sample_s / dt))
         ticks = np.arange(0, t.size, m)
         xi = np.concatenate([[0.0], np.cumsum(sample_s * on[ticks][:-1] * e[ticks][:-1])])
+        if integrator == "tustin":
+            xi = xi + 0.5 * sample_s * on[ticks] * e[ticks]
         u = KP[ticks] * e[ticks] + KI[ticks] * xi - KD[ticks] * w[ticks]
         np.testing.assert_allclose(sim["command"][0][ticks], u, rtol=0, atol=1e-9 * np.max(np.abs(u)))
     # not vacuous: the edited gains differ from Eq. 7 and the integrator switches on inside the run
