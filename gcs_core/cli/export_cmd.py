@@ -18,11 +18,16 @@ def register(sub):
         "open-loop state-space models per instant and the notch parameters.  Formats: csv "
         "(gain_table.csv, coefficients.csv, database.csv, statespace.csv, notch.csv), json "
         "(gcs_export.json), mat (gcs_export.mat, MATLAB/Simulink structs) and c (gcs_gains.h, "
-        "static const tables with an interpolation helper).  See docs/exports.md.",
+        "static const tables with an interpolation helper).  With a sampled controller "
+        "(controller.sample_s) every format also holds the discrete controller's coefficients per "
+        "gain-table row, and c the reference C99 step gcs_step() (gcs_controller.h/.c).  See docs/exports.md.",
     )
     add_project_arg(p)
     p.add_argument("--format", default="csv,json,mat,c", metavar="FMT",
                    help="csv, json, mat or c, or several separated by commas (default: all)")
+    p.add_argument("--c-type", default="double", choices=("double", "float"),
+                   help="arithmetic of the C controller step gcs_step() (projects with controller.sample_s; "
+                        "default double)")
     add_out_arg(p)
     p.set_defaults(func=run)
 
@@ -36,7 +41,7 @@ def run(args) -> int:
     design_result = design(project)
     out = Path(args.out)
     with output_set(args.out, "export", design_result) as stage:
-        written = write_exports(design_result, stage, formats)
+        written = write_exports(design_result, stage, formats, c_real=args.c_type)
     n = sum(len(v) for v in written.values())
     gains = f"; gains: {design_result.gains_used}" if design_result.gains_from_table else ""
     info(f"{project.name}: {n} export file(s) ({', '.join(formats)}), {design_result.gains.t_s.size} instants"

@@ -5,7 +5,8 @@
 >>> write_exports(design(load_project("project.json")), "out/export", formats=("mat", "c"))
 
 Formats: ``csv`` (one file per table), ``json`` (one document), ``mat`` (MATLAB/Simulink
-structs via scipy.io) and ``c`` (a C99 header with ``static const`` tables).
+structs via scipy.io) and ``c`` (a C99 header with ``static const`` tables, and with a sampled
+controller the reference ``gcs_step()``, :mod:`.cstep`).
 """
 
 from __future__ import annotations
@@ -14,13 +15,14 @@ from pathlib import Path
 
 from ..errors import InputError
 from .cheader import C_FILE, c_header, write_c
+from .cstep import C_CONTROLLER_FILES, C_REALS, controller_c_files
 from .data import GAIN_COLUMNS, NOTCH_COLUMNS, ExportData, export_data
 from .writers import (CSV_FILES, JSON_FILE, MAT_FILE, mat_dict, statespace_long, to_json_dict, write_csv,
                       write_json, write_mat)
 
 __all__ = ["EXPORT_FORMATS", "ExportData", "export_data", "write_exports", "parse_formats", "c_header",
            "mat_dict", "to_json_dict", "statespace_long", "GAIN_COLUMNS", "NOTCH_COLUMNS", "CSV_FILES",
-           "JSON_FILE", "MAT_FILE", "C_FILE"]
+           "JSON_FILE", "MAT_FILE", "C_FILE", "C_CONTROLLER_FILES", "C_REALS", "controller_c_files"]
 
 _WRITERS = {"csv": write_csv, "json": write_json, "mat": write_mat, "c": write_c}
 #: The export formats, in the order they are written.
@@ -39,11 +41,14 @@ def parse_formats(text, known=EXPORT_FORMATS, option="--format") -> tuple[str, .
     return tuple(dict.fromkeys(items))
 
 
-def write_exports(result_or_data, out_dir, formats=EXPORT_FORMATS) -> dict[str, list[Path]]:
+def write_exports(result_or_data, out_dir, formats=EXPORT_FORMATS, c_real: str = "double") -> dict[str, list[Path]]:
     """Write the exports of a ``DesignResult`` (or an :class:`ExportData`) into ``out_dir``;
-    return {format: [paths]}.  Every file is written atomically."""
+    return {format: [paths]}.  Every file is written atomically.  ``c_real`` ("double" or
+    "float") is the arithmetic of the C controller step (projects with ``controller.sample_s``)."""
     formats = parse_formats(formats)
+    if c_real not in C_REALS:
+        raise InputError(f"unknown C type '{c_real}'; valid: {', '.join(C_REALS)}", key="--c-type")
     data = result_or_data if isinstance(result_or_data, ExportData) else export_data(result_or_data)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return {f: _WRITERS[f](data, out) for f in formats}
+    return {f: (write_c(data, out, c_real) if f == "c" else _WRITERS[f](data, out)) for f in formats}

@@ -180,5 +180,9 @@ def c_header(data: ExportData) -> str:
     return "".join(out)
 
 
-def write_c(data: ExportData, out: Path) -> list[Path]:
-    return [atomic_write_text(Path(out) / C_FILE, c_header(data))]
+def write_c(data: ExportData, out: Path, real: str = "double") -> list[Path]:
+    """``gcs_gains.h``, and with a sampled controller the reference ``gcs_step()``
+    (:mod:`.cstep`, arithmetic in ``real``: "double" or "float")."""
+    from .cstep import write_controller_c
+
+    return [atomic_write_text(Path(out) / C_FILE, c_header(data))] + write_controller_c(data, out, real)

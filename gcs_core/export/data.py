@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .digital import DigitalExport, digital_export
+
 __all__ = ["ExportData", "export_data", "GAIN_COLUMNS", "NOTCH_COLUMNS"]
 
 #: Gain-table columns, in order (integrator_on and capped are 0/1 flags).
@@ -37,6 +39,8 @@ class ExportData:
     events : (name, t_s, kind) of the flight events.
     gain_source : ``"lq"`` (Eq. 7 of the LQ design) or ``"table: PATH"`` (the project's given
         gain table, which ``gains`` then holds; ``lq`` is the LQ design for comparison).
+    digital : the sampled controller's coefficients and rule (:class:`~.digital.DigitalExport`),
+        or ``None`` for a continuous controller (``controller.sample_s`` null).
     """
 
     project_name: str
@@ -57,6 +61,7 @@ class ExportData:
     notch: dict | None
     events: tuple[tuple[str, float, str], ...]
     gain_source: str = "lq"
+    digital: DigitalExport | None = None
 
     @property
     def n(self) -> int:
@@ -72,6 +77,7 @@ def _columns(table) -> dict:
 def export_data(design_result, generated: str | None = None) -> ExportData:
     """Gather the exports of a :class:`~gcs_core.pipeline.DesignResult`."""
     from .. import __version__
+    from ..digital.spec import parse_digital_controller
     from ..model import loop_model_from_design, open_loop_statespace
 
     g = design_result.gains
@@ -86,6 +92,8 @@ def export_data(design_result, generated: str | None = None) -> ExportData:
         notch = {"t_s": np.asarray(model.t_s, float), "omega_rad_s": np.asarray(model.notch_omega, float),
                  "zeta_zero": np.asarray(model.notch_zeta_zero, float),
                  "zeta_pole": np.asarray(model.notch_zeta_pole, float)}
+    project = design_result.project
+    spec = parse_digital_controller(project.data.get("controller"), project.source)
     if generated is None:
         generated = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     return ExportData(
@@ -97,4 +105,5 @@ def export_data(design_result, generated: str | None = None) -> ExportData:
         outputs=tuple(ss.outputs), notch=notch,
         events=tuple((e.name, float(e.t_s), e.kind) for e in design_result.events),
         gain_source=design_result.gain_source,
+        digital=None if spec is None else digital_export(design_result, model, spec),
     )

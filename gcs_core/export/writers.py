@@ -17,7 +17,8 @@ __all__ = ["write_csv", "write_json", "write_mat", "statespace_long", "to_json_d
 #: Floats in CSV files: 17 significant digits round-trip a double exactly.
 FLOAT_FORMAT = "%.17g"
 CSV_FILES = {"gains": "gain_table.csv", "coefficients": "coefficients.csv", "database": "database.csv",
-             "statespace": "statespace.csv", "notch": "notch.csv"}
+             "statespace": "statespace.csv", "notch": "notch.csv", "digital": "digital_controller.csv",
+             "digital_rule": "digital_rule.csv", "digital_notch": "digital_notch_schedule.csv"}
 JSON_FILE = "gcs_export.json"
 MAT_FILE = "gcs_export.mat"
 JSON_FORMAT_VERSION = 1
@@ -63,7 +64,39 @@ def write_csv(data: ExportData, out: Path) -> list[Path]:
              _write_frame(out / CSV_FILES["statespace"], statespace_long(data))]
     if data.notch is not None:
         paths.append(_write_frame(out / CSV_FILES["notch"], _frame(data.notch)))
+    d = data.digital
+    if d is not None:
+        paths.append(_write_frame(out / CSV_FILES["digital"], _frame(d.rows)))
+        paths.append(_write_frame(out / CSV_FILES["digital_rule"], _frame(_rule_rows(d))))
+        if d.notch_schedule is not None:
+            paths.append(_write_frame(out / CSV_FILES["digital_notch"], _frame(d.notch_schedule)))
     return paths
+
+
+def _rule_rows(d) -> dict:
+    """The digital controller's rule as key/value rows (``digital_rule.csv``)."""
+    items = []
+    for k, v in d.rule().items():
+        if isinstance(v, dict):
+            items += [(f"{k}.{b}", x) for b, x in v.items()]
+        else:
+            items.append((k, v))
+    for i, (t0, t1) in enumerate(d.off_windows):
+        items += [(f"integrator_off[{i}].t0_s", t0), (f"integrator_off[{i}].t1_s", t1)]
+    return {"key": [k for k, _ in items], "value": [_plain(v) for _, v in items]}
+
+
+def _plain(v):
+    if isinstance(v, (bool, np.bool_)):
+        return int(v)
+    return float(v) if isinstance(v, (int, float, np.floating, np.integer)) else str(v)
+
+
+def _digital_json(d) -> dict:
+    return {**{k: (_plain(v) if not isinstance(v, dict) else {b: _plain(x) for b, x in v.items()})
+               for k, v in d.rule().items()},
+            "rows": _lists(d.rows), "integrator_off_windows": d.off_windows.tolist(),
+            "notch_schedule": None if d.notch_schedule is None else _lists(d.notch_schedule)}
 
 
 def _lists(cols: dict) -> dict:
@@ -93,6 +126,8 @@ def to_json_dict(data: ExportData) -> dict:
     }
     if data.gain_source != "lq":
         out["gain_source"] = data.gain_source
+    if data.digital is not None:
+        out["digital_controller"] = _digital_json(data.digital)
     return out
 
 
@@ -118,6 +153,18 @@ def mat_dict(data: ExportData) -> dict:
     ``info.gain_source`` is there only when the gains are a given table."""
     lq = data.lq
     poles = np.asarray(lq["closed_loop_poles"], float)
+    extra = {}
+    d = data.digital
+    if d is not None:
+        rule = d.rule()
+        extra["digital"] = {
+            **{k: (v if not isinstance(v, dict) else {b: _plain(x) for b, x in v.items()})
+               for k, v in rule.items() if not isinstance(v, bool)},
+            "notch_scheduled": float(rule["notch_scheduled"]),
+            "rows": {k: _col(v) for k, v in d.rows.items()},
+            "integrator_off_windows": np.asarray(d.off_windows, float).reshape(-1, 2),
+            "notch_schedule": ({"present": 0.0} if d.notch_schedule is None
+                               else {"present": 1.0, **{k: _col(v) for k, v in d.notch_schedule.items()}})}
     info = {"project": data.project_name, "gcs_version": data.version, "generated": data.generated,
             "units": "SI, radians", "closed_loop": "u = -y"}
     if data.gain_source != "lq":
@@ -139,6 +186,7 @@ def mat_dict(data: ExportData) -> dict:
                   else {"present": 1.0, **{k: _col(v) for k, v in data.notch.items()}}),
         "events": {"name": _cell([e[0] for e in data.events]), "t_s": _col([e[1] for e in data.events]),
                    "kind": _cell([e[2] for e in data.events])},
+        **extra,
     }
 
 
