@@ -12,13 +12,15 @@ from ..io_utils import atomic_write_bytes, atomic_write_text
 from .data import ExportData
 
 __all__ = ["write_csv", "write_json", "write_mat", "statespace_long", "to_json_dict",
-           "CSV_FILES", "JSON_FILE", "MAT_FILE", "FLOAT_FORMAT"]
+           "CSV_FILES", "DIGITAL_CSV_FILES", "JSON_FILE", "MAT_FILE", "FLOAT_FORMAT"]
 
 #: Floats in CSV files: 17 significant digits round-trip a double exactly.
 FLOAT_FORMAT = "%.17g"
 CSV_FILES = {"gains": "gain_table.csv", "coefficients": "coefficients.csv", "database": "database.csv",
-             "statespace": "statespace.csv", "notch": "notch.csv", "digital": "digital_controller.csv",
-             "digital_rule": "digital_rule.csv", "digital_notch": "digital_notch_schedule.csv"}
+             "statespace": "statespace.csv", "notch": "notch.csv"}
+#: The CSV files of a sampled controller (``controller.sample_s``; the notch schedule only when scheduled).
+DIGITAL_CSV_FILES = {"rows": "digital_controller.csv", "rule": "digital_rule.csv",
+                     "notch": "digital_notch_schedule.csv"}
 JSON_FILE = "gcs_export.json"
 MAT_FILE = "gcs_export.mat"
 JSON_FORMAT_VERSION = 1
@@ -66,10 +68,10 @@ def write_csv(data: ExportData, out: Path) -> list[Path]:
         paths.append(_write_frame(out / CSV_FILES["notch"], _frame(data.notch)))
     d = data.digital
     if d is not None:
-        paths.append(_write_frame(out / CSV_FILES["digital"], _frame(d.rows)))
-        paths.append(_write_frame(out / CSV_FILES["digital_rule"], _frame(_rule_rows(d))))
+        paths.append(_write_frame(out / DIGITAL_CSV_FILES["rows"], _frame(d.rows)))
+        paths.append(_write_frame(out / DIGITAL_CSV_FILES["rule"], _frame(_rule_rows(d))))
         if d.notch_schedule is not None:
-            paths.append(_write_frame(out / CSV_FILES["digital_notch"], _frame(d.notch_schedule)))
+            paths.append(_write_frame(out / DIGITAL_CSV_FILES["notch"], _frame(d.notch_schedule)))
     return paths
 
 

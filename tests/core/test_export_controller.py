@@ -67,7 +67,8 @@ def case(request, tmp_path_factory):
     out = {}
     for real in ("double", "float"):
         out[real] = folder / real
-        write_exports(dr, out[real], formats=("json", "c"), c_real=real)
+        write_exports(dr, out[real], formats=("json", "c", "csv", "mat") if real == "double" else ("c",),
+                      c_real=real)
     exported = json.loads((out["double"] / "gcs_export.json").read_text())["digital_controller"]
     return dict(name=request.param, dr=dr, samples=samples, command=sim["command"][0][ticks], out=out,
                 exported=exported, folder=folder)
@@ -124,6 +125,27 @@ def test_export_says_whether_the_notch_is_scheduled(case):
     dc = case["exported"]
     assert (dc["notch_schedule"] is not None) == ("tracking" in case["name"])
     assert dc["rows"]["t_s"] == case["dr"].gains.t_s.tolist()
+
+
+def test_csv_and_mat_hold_the_json_rows(case):
+    """The same coefficients in every format: digital_controller.csv (17 digits) and the .mat
+    struct ``digital`` equal the JSON rows exactly; the rule (period, integrator c) too."""
+    import pandas as pd
+    from scipy.io import loadmat
+
+    from gcs_core.export import DIGITAL_CSV_FILES
+
+    dc, out = case["exported"], case["out"]["double"]
+    df = pd.read_csv(out / DIGITAL_CSV_FILES["rows"])
+    mat = loadmat(out / "gcs_export.mat", squeeze_me=True, struct_as_record=False)["digital"]
+    assert list(df.columns) == list(dc["rows"])
+    for k, v in dc["rows"].items():
+        np.testing.assert_array_equal(df[k].to_numpy(), v)
+        np.testing.assert_array_equal(np.atleast_1d(getattr(mat.rows, k)), v)
+    rule = dict(pd.read_csv(out / DIGITAL_CSV_FILES["rule"]).itertuples(index=False))
+    assert float(rule["sample_s"]) == dc["sample_s"] == mat.sample_s
+    assert float(rule["integrator_c"]) == dc["integrator_c"] == mat.integrator_c
+    assert (out / DIGITAL_CSV_FILES["notch"]).exists() == (dc["notch_schedule"] is not None)
 
 
 MAIN_C = r"""
