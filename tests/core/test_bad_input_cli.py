@@ -250,6 +250,30 @@ def gains_table_folder(d):
     return ["design", str(_project(d, gains={"table": "gains.csv"})), "--out", str(d / "o")]
 
 
+def _sampled(d, command, **controller):
+    sc = {"name": "s", "reference": {"type": "step", "amplitude_deg": 1.0, "start_s": 0.1},
+          "frozen_time_s": 50.0, "duration_s": 0.5}
+    path = _project(d, controller=controller, scenarios=[sc], notch={"omega_rad_s": 24.0, "zeta_zero": 0.01,
+                                                                      "zeta_pole": 0.5})
+    return [command, str(path), "--out", str(d / "o")]
+
+
+def export_compute_delay(d):
+    return _sampled(d, "export", sample_s=0.02, compute_delay_s=0.03)
+
+
+def simulate_prewarp_nyquist(d):
+    return _sampled(d, "simulate", sample_s=0.02, prewarp_rad_s=200.0)
+
+
+def simulate_discretization(d):
+    return _sampled(d, "simulate", sample_s=0.02, discretization={"notch": "bilinear"})
+
+
+def export_notch_above_nyquist(d):
+    return _sampled(d, "export", sample_s=0.2)
+
+
 CASES = [
     ("corrupt .mat", corrupt_mat, ["db.mat", "not a MATLAB .mat file"], None),
     ("truncated .mat", truncated_mat, ["db.mat", "truncated or corrupt"], None),
@@ -288,6 +312,12 @@ CASES = [
     ("mapping key", mat_mapping_key, ["project.json", "key 'database.mat.mapping.M_bta'", "did you mean 'M_beta'"],
      None),
     ("mapping variable", mat_mapping_variable, ["db.mat", "mapping 'M_alpha' = 'coef.A66'", "did you mean 'A6'"], None),
+    ("export: compute delay > T", export_compute_delay,
+     ["project.json", "key 'controller.compute_delay_s'", "longer than the sample period"], None),
+    ("simulate: prewarp above Nyquist", simulate_prewarp_nyquist, ["key 'controller.prewarp_rad_s'", "Nyquist"], None),
+    ("simulate: unknown discretization", simulate_discretization,
+     ["key 'controller.discretization.notch'", "unknown discretization 'bilinear'"], None),
+    ("export: notch above Nyquist", export_notch_above_nyquist, ["key 'notch.omega_rad_s'", "Nyquist"], None),
 ]
 
 

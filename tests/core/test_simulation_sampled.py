@@ -1,0 +1,80 @@
+"""The simulator's sampled controller keeps the notch where the continuous design put it
+(issue 13: a zero-order hold of the notch moved its null from 24 to 21.5 rad/s at T = 20 ms).
+
+Oracles: the continuous notch depth 20·log10(ζz/ζp) at ω_n, and the ZOH figures of
+``docs/digital-controller.md`` (null 21.46 rad/s, −11.8 dB at 24 rad/s), measured here as the
+steady-state amplitude of the controller's response to sinusoids, by least squares."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs_core import design, load_project
+from gcs_core.simulation import parse_scenario, simulate_batch
+from gcs_core.simulation.sampled import digital_spec, sampled_controller
+
+NOTCH = {"omega_rad_s": 24.0, "zeta_zero": 0.01, "zeta_pole": 0.5}
+T = 0.02
+DEPTH_DB = 20 * np.log10(0.01 / 0.5)  # −33.98 dB
+
+
+def _amplitude(t, y, w):
+    """Complex amplitude of the e^{jωt} component of y (least squares with a constant)."""
+    M = np.stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)], axis=1)
+    c = np.linalg.lstsq(M, y, rcond=None)[0]
+    return c[0] - 1j * c[1]
+
+
+def _design(synthetic_project, notch_method):
+    return design(load_project(synthetic_project({"notch": NOTCH, "controller": {
+        "sample_s": T, "discretization": {"notch": notch_method}}})))
+
+
+@pytest.mark.parametrize("method, null_rad_s, gain_24_db, tol_db", [
+    ("tustin", 24.0, DEPTH_DB, 0.05),   # prewarped at the notch: the continuous null and depth
+    ("zoh", 21.46, -11.8, 0.1),         # what the simulator did before: the null moves
+])
+def test_simulated_controller_notch_null(synthetic_project, method, null_rad_s, gain_24_db, tol_db):
+    """The simulator's controller (``sampled_controller``, the rows it runs), fed rate-gyro
+    sinusoids with θref = θ_m = 0: β_c = −KD·N(z)·ω_m, so β_c/(−KD·ω_m) is the notch gain."""
+    dr = _design(synthetic_project, method)
+    n = 1500
+    ctrl = sampled_controller(dr, digital_spec(dr.project), np.full(n, 50.0))
+    w = np.concatenate([np.arange(20.0, 26.0, 0.02), [24.0]])
+    t = T * np.arange(n)
+    u = np.zeros((n, w.size, 3))
+    u[:, :, 2] = np.sin(np.outer(t, w))
+    beta, _ = ctrl.run(u)
+    tail = slice(n // 2, n)
+    gain = np.array([abs(_amplitude(t[tail], beta[tail, i], w[i])) for i in range(w.size)]) / ctrl.KD[0]
+    gain_db = 20 * np.log10(gain)
+    assert gain_db[-1] == pytest.approx(gain_24_db, abs=tol_db)
+    assert w[np.argmin(gain_db[:-1])] == pytest.approx(null_rad_s, abs=0.03)
+
+
+def test_closed_loop_simulation_notch_depth_at_24(synthetic_project):
+    """In a closed-loop simulation (frozen at 50 s, attitude reference a 0.1° sinusoid at
+    24 rad/s) the recorded command's 24 rad/s component is the pre-notch law's times the
+    continuous depth with Tustin, and about −11.8 dB with a ZOH notch."""
+    out = {}
+    for method in ("tustin", "zoh"):
+        dr = _design(synthetic_project, method)
+        t_prog = np.arange(0.0, 12.0 + 1e-9, 0.002)
+        prog = np.stack([t_prog, 0.1 * np.sin(24.0 * t_prog)], axis=1).tolist()
+        sc = parse_scenario({"name": "sine", "reference": {"type": "program", "program": prog},
+                             "frozen_time_s": 50.0, "duration_s": 12.0, "dt_s": 0.002})
+        sim = simulate_batch(dr, sc)
+        m = int(round(T / sim.dt))
+        k = np.arange(0, sim.t_s.size, m)
+        tk = sim.t_s[k]
+        e = sim["theta_ref"][0][k] - sim["theta_meas"][0][k]
+        ctrl = sampled_controller(dr, digital_spec(dr.project), np.full(k.size, 50.0))
+        c = ctrl.feedthrough
+        xi = np.concatenate([[0.0], np.cumsum(T * e)[:-1]]) + c * T * e  # the integrator is on at 50 s
+        v = ctrl.KP[0] * e + ctrl.KI[0] * xi - ctrl.KD[0] * sim["rate_meas"][0][k]
+        tail = tk > 6.0
+        ratio = _amplitude(tk[tail], sim["command"][0][k][tail], 24.0) / _amplitude(tk[tail], v[tail], 24.0)
+        out[method] = 20 * np.log10(abs(ratio))
+    assert out["tustin"] == pytest.approx(DEPTH_DB, abs=0.1)
+    assert out["zoh"] == pytest.approx(-11.8, abs=0.2)
