@@ -33,7 +33,7 @@ def _design(synthetic_project, notch_method):
 
 @pytest.mark.parametrize("method, null_rad_s, gain_24_db, tol_db", [
     ("tustin", 24.0, DEPTH_DB, 0.05),   # prewarped at the notch: the continuous null and depth
-    ("zoh", 21.46, -11.8, 0.1),         # what the simulator did before: the null moves
+    ("zoh", 21.46, -11.8, 0.1),         # a zero-order hold of the notch: the null moves
 ])
 def test_simulated_controller_notch_null(synthetic_project, method, null_rad_s, gain_24_db, tol_db):
     """The simulator's controller (``sampled_controller``, the rows it runs), fed rate-gyro
