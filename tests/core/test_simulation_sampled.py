@@ -78,3 +78,25 @@ def test_closed_loop_simulation_notch_depth_at_24(synthetic_project):
         out[method] = 20 * np.log10(abs(ratio))
     assert out["tustin"] == pytest.approx(DEPTH_DB, abs=0.1)
     assert out["zoh"] == pytest.approx(-11.8, abs=0.2)
+
+
+@pytest.mark.parametrize("zeta", [None, 0.6])
+def test_anti_alias_filter_on_the_attitude_reading(synthetic_project, zeta):
+    """``controller.anti_alias.attitude``: the reading the controller samples is the true
+    attitude (rigid, ideal sensors) through ω/(s + ω) or ω²/(s² + 2ζωs + ω²); oracle
+    ``scipy.signal.lsim`` of the recorded θ (linear between steps of 1 ms)."""
+    from scipy.signal import lsim
+
+    from sim_helpers import RIGID_IDEAL, frozen_step
+
+    w = 40.0
+    aa = {"omega_rad_s": w} if zeta is None else {"omega_rad_s": w, "zeta": zeta}
+    dr = design(load_project(synthetic_project({**RIGID_IDEAL, "controller": {
+        "sample_s": 0.01, "anti_alias": {"attitude": aa}}})))
+    sim = simulate_batch(dr, frozen_step(55.0, 1.0, duration=3.0, dt=0.001))
+    sys = ([w], [1.0, w]) if zeta is None else ([w * w], [1.0, 2 * zeta * w, w * w])
+    ref = lsim(sys, sim["theta"][0], sim.t_s)[1]
+    peak = np.max(np.abs(sim["theta"][0]))
+    assert peak > 1e-3
+    np.testing.assert_allclose(sim["theta_meas"][0], ref, rtol=0, atol=1e-5 * peak)
+    assert np.max(np.abs(sim["theta_meas"][0] - sim["theta"][0])) > 1e-2 * peak  # the filter acts
