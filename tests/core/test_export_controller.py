@@ -207,3 +207,13 @@ def test_continuous_project_exports_no_controller_step(synthetic_project, tmp_pa
     names = {p.name for ps in written.values() for p in ps}
     assert not names & {"gcs_controller.h", "gcs_controller.c", "digital_controller.csv"}
     assert "digital_controller" not in json.loads((tmp_path / "gcs_export.json").read_text())
+
+
+def test_cli_c_type_float(synthetic_project, tmp_path):
+    """``gcs export --format c --c-type float`` writes the float step next to the header."""
+    from gcs_core.cli import main
+
+    path = synthetic_project({"notch": NOTCH_24, "controller": {"sample_s": 0.02}})
+    assert main(["export", str(path), "--format", "c", "--c-type", "float", "--out", str(tmp_path / "o")]) == 0
+    assert "typedef float gcs_real;" in (tmp_path / "o" / "gcs_controller.h").read_text()
+    assert (tmp_path / "o" / "gcs_gains.h").exists()

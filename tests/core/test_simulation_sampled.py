@@ -100,3 +100,35 @@ def test_anti_alias_filter_on_the_attitude_reading(synthetic_project, zeta):
     assert peak > 1e-3
     np.testing.assert_allclose(sim["theta_meas"][0], ref, rtol=0, atol=1e-5 * peak)
     assert np.max(np.abs(sim["theta_meas"][0] - sim["theta"][0])) > 1e-2 * peak  # the filter acts
+
+
+@pytest.mark.parametrize("T, delay, dt, m", [
+    (0.02, 0.012, 0.002, 10),    # 12 ms is 6 steps of 2 ms
+    (0.02, 0.017, 0.002, 20),    # 17 ms needs 1 ms steps
+    (0.01, 0.0, 0.003, 4),       # no delay: the first m with T/m ≤ dt
+    (0.02, 0.0123, 0.002, 10),   # no m up to 40 fits: rounded (with a warning)
+])
+def test_steps_per_period(T, delay, dt, m):
+    from gcs_core.simulation.sampled import steps_per_period
+
+    assert steps_per_period(T, delay, dt) == m
+
+
+def test_command_is_a_staircase_delayed_by_the_compute_delay(synthetic_project):
+    """Ideal actuator (β = u_c(t − τ)), T = 20 ms, compute delay 5 ms: the command is held
+    between ticks and the nozzle is the same staircase exactly 5 ms later (dt = T/12 makes both
+    whole numbers of steps), without a warning."""
+    from sim_helpers import RIGID_IDEAL, frozen_step
+
+    dr = design(load_project(synthetic_project({**RIGID_IDEAL, "controller": {
+        "sample_s": 0.02, "compute_delay_s": 0.005}})))
+    sim = simulate_batch(dr, frozen_step(55.0, 0.2, duration=2.0, dt=0.002))
+    assert sim.dt == pytest.approx(0.02 / 12) and not sim.warnings  # 12 steps per period, τ = 3 steps
+    u, beta = sim["command"][0], sim["nozzle"][0]
+    k = np.arange(1, u.size)
+    held = k[k % 12 != 0]
+    np.testing.assert_array_equal(u[held], u[held - 1])  # held between the ticks
+    assert np.ptp(u) > 1e-3 and np.count_nonzero(np.diff(u)) > 50
+    # the command of the tick t_j drives the plant over [t_j + 3 dt, …): the nozzle recorded at
+    # t_{k+1} is the input held over the step [t_k, t_{k+1}], i.e. u(t_{k−3})
+    np.testing.assert_array_equal(beta[4:], u[:-4])
