@@ -374,10 +374,11 @@ class _CUnits:
     xi: np.ndarray
 
 
-def _c_units(notch, n, h, hold) -> _CUnits:
-    """The C block's discrete matrices as functions of the gains, for n segments (notch (ω, ζz,
-    ζp) arrays of n, or None), step ``h`` [s], ``hold`` "foh" (continuous controller) or "zoh"
-    (sampled, ``h`` = the period).
+def _c_units(notch, n, h) -> _CUnits:
+    """The continuous C block's discrete matrices as functions of the gains, for n segments (notch
+    (ω, ζz, ζp) arrays of n, or None), step ``h`` [s], first-order hold on the sensor readings.
+    (A sampled controller is not this block: it runs the difference equations of
+    :mod:`gcs_core.digital`, :mod:`.sampled`.)
 
     The block is ξ → notch in series and its inputs enter through e = θref − θ_m and ω_m only,
     so its exact discretisation is linear in the gains: Φ = Φ0 + KI·Φ_I (Φ_I couples ξ into the
@@ -395,8 +396,6 @@ def _c_units(notch, n, h, hold) -> _CUnits:
         B[:n, 2, 1] = 1.0
         B[:n, 2, 2] = -1.0
     Phi, G0, G1 = foh_discretize(A, B, h)
-    if hold == "zoh":
-        G0, G1 = G0 + G1, np.zeros_like(G1)
     Phi, G0, G1, Cc = (a.reshape((2, n) + a.shape[1:]) for a in (Phi, G0, G1, Cc))
     U = np.stack([Phi[1, :, :, 0] - Phi[0, :, :, 0], G0[0, :, :, 1], G1[0, :, :, 1],
                   G0[1, :, :, 0] - G0[0, :, :, 0], G1[1, :, :, 0] - G1[0, :, :, 0],
@@ -766,7 +765,7 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
     else:  # the notch of the loop model (constant, database columns or tracking the nominal bending mode)
         notch = ((model0.notch_omega, model0.notch_zeta_zero, model0.notch_zeta_pole)
                  if model0.has_notch else None)
-        cu2 = _c_units(notch, 2 * n_seg, dt, "foh")
+        cu2 = _c_units(notch, 2 * n_seg, dt)
         cu = tuple(_CUnits(cu2.Phi0[sl], cu2.U[sl], cu2.Cn[sl], cu2.xi)
                    for sl in (slice(0, n_seg), slice(n_seg, 2 * n_seg)))
 

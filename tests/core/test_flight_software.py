@@ -110,9 +110,9 @@ def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
     seen = []
     real = sim._c_units
 
-    def spy(notch, n, h, hold):
+    def spy(notch, n, h):
         seen.append(None if notch is None else tuple(np.array(x, float) for x in notch))
-        return real(notch, n, h, hold)
+        return real(notch, n, h)
 
     monkeypatch.setattr(sim, "_c_units", spy)
     scen = replace(parse_scenarios(vls_pitch.project)[0], frozen_time=101.0)

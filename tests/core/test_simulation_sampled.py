@@ -132,3 +132,31 @@ def test_command_is_a_staircase_delayed_by_the_compute_delay(synthetic_project):
     # the command of the tick t_j drives the plant over [t_j + 3 dt, …): the nozzle recorded at
     # t_{k+1} is the input held over the step [t_k, t_{k+1}], i.e. u(t_{k−3})
     np.testing.assert_array_equal(beta[4:], u[:-4])
+
+
+def test_sampled_notch_and_gains_stay_on_nominal_time(synthetic_project, monkeypatch):
+    """A run whose plant is shifted by +2 s keeps the flight software's schedule: the ticks'
+    notch is the Tustin image (prewarped at ω) of the tracked mode at the nominal time, the gains
+    those of the table there."""
+    import gcs_core.simulation.simulator as simulator
+    from gcs_core.simulation import RunSet
+
+    seen = []
+    real = simulator.sampled_controller
+    monkeypatch.setattr(simulator, "sampled_controller", lambda *a: seen.append(real(*a)) or seen[-1])
+    dr = design(load_project(synthetic_project({"notch": {"omega_rad_s": 20.0, "zeta_zero": 0.05, "zeta_pole": 0.5,
+                                                          "track_bending_mode": 1},
+                                                "controller": {"sample_s": T}})))
+    sc = parse_scenario({"name": "f", "reference": {"type": "step", "amplitude_deg": 0.1, "start_s": 0.1},
+                         "frozen_time_s": 80.0, "duration_s": 0.2})
+    simulate_batch(dr, sc, RunSet.from_arrays(1, time_shift_s=2.0))
+    ctrl = seen[0]
+    db, g = dr.database, dr.gains
+    wn = np.interp(80.0, db.t_s, db["bend1_omega"])
+    K = wn / np.tan(wn * T / 2)
+    den = K**2 + 2 * 0.5 * wn * K + wn**2
+    np.testing.assert_allclose(ctrl.sections[0].beta[0], [(K**2 + 2 * 0.05 * wn * K + wn**2) / den,
+                                                          2 * (wn**2 - K**2) / den,
+                                                          (K**2 - 2 * 0.05 * wn * K + wn**2) / den], rtol=1e-13)
+    np.testing.assert_allclose(ctrl.KP, np.interp(80.0, g.t_s, g.KP), rtol=1e-15)
+    assert abs(np.interp(82.0, db.t_s, db["bend1_omega"]) - wn) > 0.1  # the shift would have moved it
