@@ -126,8 +126,8 @@ def _fault(val, k, r, add, has_add, sc, has_scale, scale_from, stuck_from, sv, i
 
 @njit(cache=True)
 def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-                 dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
-                 sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
+                 dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro,
+                 sc_att, sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
     """Advance run ``r`` over the steps k0 … k1 − 1 (see :func:`advance` for the arguments)."""
     nx = x.shape[1]
     nc = xc.shape[1]
@@ -454,8 +454,8 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
 
 @njit(cache=True, nogil=True)
 def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-            dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att, sc_gyro,
-            iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
+            dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
+            sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
     """Advance the runs r0 … r1 − 1 over the steps k0 … k1 − 1 (one parameter segment).
 
     Matrices (transposed): ``PhiT`` (G, nx, nx) = Φᵀ, ``G0T``/``G1T`` (G, 4, nx) rows for the
@@ -479,8 +479,8 @@ def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
     """
     for r in range(r0, r1):
         _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-                     dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
-                     sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz)
+                     dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro,
+                     sc_att, sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz)
 
 
 #: a batch is split over the threads in parts of at least this many runs (so 8 runs use two)

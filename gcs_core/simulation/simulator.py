@@ -655,9 +655,9 @@ def _kernel_loop(loop: StepLoop):
             loop.progress(k0 / n_steps)
         iopt[kernel.I_BLEND_EVERY] = int(loop.blend_every[j])
         kernel.advance_batch(n_runs, int(k0), int(k1), *arrays, cPhi0[jc], cU[jc], cCn[jc], dcPhi0[jc], dcU[jc],
-                             dcCn[jc], xi, dgain, dsec, gains, theta_ref, t, aw, dist, trim, n_dk, f_dk, bias, add["attitude"],
-                             add["rate_gyro"], sc["attitude"], sc["rate_gyro"], iopt, fopt, x, xc, meas0, ring, sv,
-                             iv, *loop.rec)
+                             dcCn[jc], xi, dgain, dsec, gains, theta_ref, t, aw, dist, trim, n_dk, f_dk, bias,
+                             add["attitude"], add["rate_gyro"], sc["attitude"], sc["rate_gyro"], iopt, fopt, x, xc,
+                             meas0, ring, sv, iv, *loop.rec)
     diverged = iv[:, kernel.V_DIVERGED] != 0
     diverged_at = np.where(diverged, sv[:, kernel.S_DIV_AT], np.nan)
     return (sv[:, kernel.S_MAX_BETA].copy(), sv[:, kernel.S_MAX_RATE].copy(), sv[:, kernel.S_MAX_DYN].copy(),
