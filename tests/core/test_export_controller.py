@@ -217,3 +217,18 @@ def test_cli_c_type_float(synthetic_project, tmp_path):
     assert main(["export", str(path), "--format", "c", "--c-type", "float", "--out", str(tmp_path / "o")]) == 0
     assert "typedef float gcs_real;" in (tmp_path / "o" / "gcs_controller.h").read_text()
     assert (tmp_path / "o" / "gcs_gains.h").exists()
+
+
+def test_scheduled_zoh_notch_is_not_written_in_c(synthetic_project, tmp_path):
+    """The C step recomputes a scheduled notch by Tustin only: a tracking notch discretised by
+    ZOH is a one-line error naming the key for the C format, and exported with its rule in JSON."""
+    from gcs_core.errors import InputError
+
+    dr = design(load_project(synthetic_project({"notch": NOTCH_TRACK, "controller": {
+        "sample_s": 0.02, "discretization": {"notch": "zoh"}}})))
+    with pytest.raises(InputError, match="controller.discretization") as err:
+        write_exports(dr, tmp_path / "c", formats=("c",))
+    assert "\n" not in str(err.value)
+    write_exports(dr, tmp_path / "j", formats=("json",))
+    dc = json.loads((tmp_path / "j" / "gcs_export.json").read_text())["digital_controller"]
+    assert dc["discretization"]["notch"] == "zoh" and dc["notch_schedule"] is not None
