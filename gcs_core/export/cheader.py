@@ -183,6 +183,7 @@ def c_header(data: ExportData) -> str:
 def write_c(data: ExportData, out: Path, real: str = "double") -> list[Path]:
     """``gcs_gains.h``, and with a sampled controller the reference ``gcs_step()``
     (:mod:`.cstep`, arithmetic in ``real``: "double" or "float")."""
-    from .cstep import write_controller_c
+    from .cstep import controller_c_files
 
-    return [atomic_write_text(Path(out) / C_FILE, c_header(data))] + write_controller_c(data, out, real)
+    files = {C_FILE: c_header(data), **controller_c_files(data, real)}  # every text first: no partial set
+    return [atomic_write_text(Path(out) / name, text) for name, text in files.items()]

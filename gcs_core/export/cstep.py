@@ -13,16 +13,13 @@ against the simulator in ``tests/core/test_export_controller.py``).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from ..errors import InputError
-from ..io_utils import atomic_write_text
 from .cheader import _comment, c_string
 from .data import ExportData
 
-__all__ = ["C_CONTROLLER_FILES", "C_REALS", "controller_c_files", "write_controller_c"]
+__all__ = ["C_CONTROLLER_FILES", "C_REALS", "controller_c_files"]
 
 C_CONTROLLER_FILES = ("gcs_controller.h", "gcs_controller.c")
 #: The arithmetic types ``gcs_step`` may be written in.
@@ -239,6 +236,3 @@ def controller_c_files(data: ExportData, real: str = "double") -> dict[str, str]
         raise InputError(f"unknown C type {real!r}; valid: {', '.join(C_REALS)}", key="--c-type")
     return dict(zip(C_CONTROLLER_FILES, (_header(data, real), _source(data, real))))
 
-
-def write_controller_c(data: ExportData, out: Path, real: str = "double") -> list[Path]:
-    return [atomic_write_text(Path(out) / name, text) for name, text in controller_c_files(data, real).items()]

@@ -229,6 +229,7 @@ def test_scheduled_zoh_notch_is_not_written_in_c(synthetic_project, tmp_path):
     with pytest.raises(InputError, match="controller.discretization") as err:
         write_exports(dr, tmp_path / "c", formats=("c",))
     assert "\n" not in str(err.value)
+    assert not (tmp_path / "c" / "gcs_gains.h").exists()  # nothing of the C set is written
     write_exports(dr, tmp_path / "j", formats=("json",))
     dc = json.loads((tmp_path / "j" / "gcs_export.json").read_text())["digital_controller"]
     assert dc["discretization"]["notch"] == "zoh" and dc["notch_schedule"] is not None
