@@ -1,24 +1,46 @@
-"""Monte Carlo throughput: runs per second, in-process batched, on a 2-worker Dask LocalCluster, and
-a plain loop over single runs (the simulator called run by run), in the same process.
+"""Monte Carlo throughput and memory.
 
     .venv/bin/python benchmarks/bench_montecarlo.py [--runs 16] [--chunk 8] [--duration 20]
+    .venv/bin/python benchmarks/bench_montecarlo.py --memory [--before main] [--memory-runs 1000]
+                                                    [--growth-runs 2000 8000] [--growth-duration 0.5]
 
-Sample project sample_projects/vls_pitch.json, its first full-flight scenario cut to ``--duration``
-seconds around max Qα (the full 147.5 s flight costs the same per step), dispersions on Mα, Mβ, Mq,
-bending, actuator bandwidth, wind and gust.  Margins off (``stability: false``) so that the
-simulation alone is timed; ``--stability`` adds them.
+**Throughput** (the default; ``--no-memory`` runs it alone): runs per second, in-process batched,
+on a 2-worker Dask LocalCluster, and a plain loop over single runs (the simulator called run by
+run), in the same process.  Sample project sample_projects/vls_pitch.json, its first full-flight
+scenario cut to ``--duration`` seconds around max Qα (the full 147.5 s flight costs the same per
+step), dispersions on Mα, Mβ, Mq, bending, actuator bandwidth, wind and gust.  Margins off
+(``stability: false``) so that the simulation alone is timed; ``--stability`` adds them.
+
+**Memory** (``--memory`` runs it alone; default in ``make bench`` too): the peak RSS
+(``resource.getrusage``, ``ru_maxrss``) of ``run_montecarlo(..., out=DIR)``, each case in a fresh
+process so that the peak is the run's own, ``--memory-runs`` runs of the whole 147.5 s flight
+(73 750 steps each) with the same dispersions and the margins on:
+
+* naive, in the same run: one ``simulate_batch`` call for all runs (chunk size = runs, the batch
+  limit ``GCS_MAX_MONTECARLO_BATCH_BYTES`` lifted): every run's wind, faults and histories at once,
+  what every chunk did before the batches;
+* this tree with chunk size = runs and with the default chunk size (25);
+* ``--before REV``: that commit (``git archive``) with the default chunk size.
+
+Each prints its peak, its floor (the peak after importing the compiled kernels, before any run)
+and the ratio to the naive peak; the ``montecarlo.csv`` of every case must be the same bytes
+(SHA-256).  Then the growth check: ``--growth-runs`` runs of a ``--growth-duration`` s scenario
+(chunks of 25, margins off, written to a folder) in this tree (and ``--before``): the peak must
+not grow with the run count beyond the result columns kept for the summary.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import numpy as np  # noqa: E402
 
@@ -46,16 +68,105 @@ def use_engine(engine):
         S.simulate_batch = functools.partial(simulate_batch, engine=engine)
 
 
-def project_for(args):
-    path = ROOT / "sample_projects" / "vls_pitch.json"
-    data = json.loads(path.read_text())
+SAMPLE = ROOT / "sample_projects" / "vls_pitch.json"
+
+
+def project_text(runs: int, chunk: int, stability: bool, duration: float | None) -> str:
+    """The sample with one scenario, its first full-flight one with wind (cut to ``duration`` s
+    around max Qα unless None), and a ``montecarlo`` section with :data:`DISP`."""
+    data = json.loads(SAMPLE.read_text())
     sc = next(s for s in data["scenarios"] if "t_start_s" in s and "wind" in s)
-    sc = dict(sc, t_start_s=38.0 - args.duration / 2, t_end_s=38.0 + args.duration / 2)
-    sc["wind"] = dict(sc["wind"], gust=dict(sc["wind"]["gust"], at_s=38.0))
+    if duration is not None:
+        sc = dict(sc, t_start_s=38.0 - duration / 2, t_end_s=38.0 + duration / 2)
+        sc["wind"] = dict(sc["wind"], gust=dict(sc["wind"]["gust"], at_s=38.0))
     data["scenarios"] = [sc]
-    data["montecarlo"] = {"runs": args.runs, "seed": 1, "chunk_size": args.chunk, "stability": args.stability,
+    data["montecarlo"] = {"runs": runs, "seed": 1, "chunk_size": chunk, "stability": stability,
                           "dispersions": DISP}
-    return loads_project(json.dumps(data), base_dir=path.parent)
+    return json.dumps(data)
+
+
+def project_for(args):
+    return loads_project(project_text(args.runs, args.chunk, args.stability, args.duration), base_dir=SAMPLE.parent)
+
+
+# ---- memory --------------------------------------------------------------------------------
+#: One measured case, run as ``python -c CHILD ARGS_JSON`` in a fresh process (``ru_maxrss`` is in
+#: KiB on Linux).  Only API that every tree has: ``loads_project`` and ``run_montecarlo(out=)``.
+CHILD = r"""
+import json, resource, sys, time
+a = json.loads(sys.argv[1])
+sys.path.insert(0, a["tree"])
+peak = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+import gcs_core.simulation.kernel  # noqa: F401  (the compiled kernels: the floor of every run)
+from gcs_core.montecarlo import run_montecarlo
+from gcs_core.project import loads_project
+floor = peak()
+project = loads_project(a["project"], base_dir=a["base"])
+t = time.perf_counter()
+mc = run_montecarlo(project, out=a["out"], batch=True)
+print(json.dumps({"floor": floor, "peak": peak(), "elapsed_s": time.perf_counter() - t, "runs": mc.n_done,
+                  "sha256": mc.summary["results"]["sha256"]}))
+"""
+
+
+def measure(tree: Path, text: str, out: Path, **env) -> dict:
+    """Peak RSS [B] of one ``run_montecarlo`` of project ``text`` in a fresh process of ``tree``."""
+    import subprocess
+
+    environ = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    environ.update(env)
+    arg = json.dumps({"tree": str(tree), "project": text, "base": str(SAMPLE.parent), "out": str(out)})
+    r = subprocess.run([sys.executable, "-c", CHILD, arg], env=environ, cwd=str(out.parent), capture_output=True,
+                       text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"memory case in {tree} failed:\n{r.stderr[-3000:]}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _mb(n: float) -> str:
+    return f"{n / 1e6:7.0f} MB"
+
+
+def memory(args) -> int:
+    import tempfile
+
+    work = Path(tempfile.mkdtemp(prefix="gcs_bench_mc_memory_"))
+    trees = {"after": ROOT}
+    if args.before:
+        from bench_startup import export_rev
+
+        trees["before"] = export_rev(args.before, work / "before")
+    for name, tree in trees.items():  # fill each tree's numba cache (untimed, unmeasured)
+        measure(tree, project_text(2, 2, True, 0.2), work / f"warm_{name}")
+    n = args.memory_runs
+    cases = [("naive: all runs in one simulate_batch", "after", n, {"GCS_MAX_MONTECARLO_BATCH_BYTES": "1024GiB"}),
+             (f"after, chunk size {n}", "after", n, {}),
+             ("after, chunk size 25", "after", 25, {})]
+    if args.before:
+        cases.append((f"before ({args.before}), chunk size 25", "before", 25, {}))
+    print(f"peak RSS of {n} runs of the full flight (73 750 steps each), margins on, "
+          f"montecarlo.csv written (each case a fresh process):")
+    res = {}
+    for label, tree, chunk, env in cases:
+        r = res[label] = measure(trees[tree], project_text(n, chunk, True, None), work / f"m{len(res)}", **env)
+        naive = res[cases[0][0]]["peak"]
+        print(f"  {label:40s} peak {_mb(r['peak'])}  (floor {_mb(r['floor'])}, "
+              f"{(r['peak'] - r['floor']) / r['runs'] / 1e3:6.1f} kB/run above it)  {r['peak'] / naive:5.3f}x naive  "
+              f"{r['elapsed_s']:6.1f} s", flush=True)
+    same = len({r["sha256"] for r in res.values()}) == 1
+    print(f"  montecarlo.csv identical in every case (SHA-256): {same}")
+    print(f"growth: runs of a {args.growth_duration:g} s scenario, chunks of 25, margins off, written to a folder:")
+    grow = {}
+    for name, tree in trees.items():
+        for runs in args.growth_runs:
+            r = grow[(name, runs)] = measure(tree, project_text(runs, 25, False, args.growth_duration),
+                                             work / f"g_{name}_{runs}")
+            print(f"  {name:6s} {runs:7d} runs: peak {_mb(r['peak'])}  (floor {_mb(r['floor'])})  "
+                  f"{r['elapsed_s']:6.1f} s", flush=True)
+        lo, hi = min(args.growth_runs), max(args.growth_runs)
+        d = grow[(name, hi)]["peak"] - grow[(name, lo)]["peak"]
+        print(f"  {name:6s} {lo} -> {hi} runs: peak {d / 1e6:+.1f} MB ({d / (hi - lo):+.0f} B per added run)")
+    return 0 if same else 1
 
 
 def main():
@@ -66,7 +177,19 @@ def main():
     ap.add_argument("--loop-runs", type=int, default=4, help="single runs timed for the plain loop")
     ap.add_argument("--stability", action="store_true")
     ap.add_argument("--engine", choices=("numba", "numpy"), help="simulate_batch engine (default: its own)")
+    ap.add_argument("--memory", action="store_true", help="run the memory figures only")
+    ap.add_argument("--no-memory", action="store_true", help="run the throughput figures only")
+    ap.add_argument("--before", metavar="REV", help="memory: also measure this commit (e.g. main)")
+    ap.add_argument("--memory-runs", type=int, default=1000, help="memory: full-flight runs per case (1000)")
+    ap.add_argument("--growth-runs", type=int, nargs="+", default=[2000, 8000], help="memory: growth run counts")
+    ap.add_argument("--growth-duration", type=float, default=0.5, help="memory: growth scenario length [s]")
     args = ap.parse_args()
+    if not args.memory:
+        throughput(args)
+    return 0 if args.no_memory else memory(args)
+
+
+def throughput(args):
     use_engine(args.engine)
     project = project_for(args)
     design_result = design(project)
@@ -106,4 +229,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

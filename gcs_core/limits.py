@@ -62,6 +62,10 @@ class Limits:
     max_montecarlo_runs_batch : most Monte Carlo runs of one ``gcs montecarlo`` (the command
         line, in-process, local processes or Dask): tasks are built lazily and chunks written
         as they finish, so only the per-run result columns stay in memory.
+    max_montecarlo_batch_bytes : most memory one simulation batch of a Monte Carlo may take for
+        its per-run × per-step arrays (wind, sensor faults, recorded histories): a chunk of runs
+        is simulated in batches of as many runs as fit (at least one), so a worker's memory does
+        not grow with the chunk size (``docs/montecarlo.md``, "Memory").
     max_sim_duration_s : longest simulated time of one scenario [s].
     max_sim_steps : most integration steps of one scenario (duration / dt).
     max_jobs_per_session : computations one app session may run at once.
@@ -77,6 +81,7 @@ class Limits:
     max_upload_bytes: int = 8 * _MiB
     max_montecarlo_runs: int = 10_000
     max_montecarlo_runs_batch: int = 100_000
+    max_montecarlo_batch_bytes: int = 32 * _MiB
     max_sim_duration_s: float = 3_600.0
     max_sim_steps: int = 2_000_000
     max_jobs_per_session: int = 2

@@ -17,7 +17,8 @@
 
 from .engine import (ENV_SCHEDULER, MonteCarloResult, ReplayResult, load_results, replay, run_montecarlo,
                      summarize)
-from .runs import ChunkTask, dispersed_margins, run_chunk, runset_for, select_scenario, simulate_runs
+from .runs import (ChunkTask, batch_runs, dispersed_margins, run_bytes, run_chunk, runset_for, select_scenario,
+                   simulate_chunk, simulate_runs)
 from .columns import column_label, column_unit, display_unit
 from .spec import (DISPERSIONS, SUGGESTED_DISPERSIONS, Dispersion, Distribution, MonteCarloSpec, montecarlo_settings,
                    parse_spec, run_seeds, sample_runs)
@@ -25,7 +26,7 @@ from .stats import (HistogramData, ScatterData, column_statistics, histogram_bin
                     wilson_interval)
 
 __all__ = ["run_montecarlo", "replay", "summarize", "load_results", "MonteCarloResult", "ReplayResult",
-           "ENV_SCHEDULER", "ChunkTask", "run_chunk", "simulate_runs", "dispersed_margins", "runset_for",
+           "ENV_SCHEDULER", "ChunkTask", "run_chunk", "simulate_runs", "simulate_chunk", "batch_runs", "run_bytes", "dispersed_margins", "runset_for",
            "select_scenario", "DISPERSIONS", "SUGGESTED_DISPERSIONS", "Dispersion", "Distribution",
            "MonteCarloSpec", "montecarlo_settings", "parse_spec", "run_seeds", "sample_runs", "HistogramData",
            "ScatterData", "column_statistics", "histogram_bins", "histogram_data", "scatter_data",

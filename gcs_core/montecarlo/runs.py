@@ -4,11 +4,19 @@
 It receives only plain data (:class:`ChunkTask`: the project JSON text, its base folder, the
 ``montecarlo`` dict and the run range), rebuilds the project and its design (cached per worker
 process) and returns a dict of per-run columns (numpy arrays).
+
+A chunk is the unit of the task and of the written files; its runs are simulated in batches of
+at most :func:`batch_runs` runs (:func:`simulate_chunk`), so the per-run × per-step arrays of
+one ``simulate_batch`` call (wind, sensor faults, recorded histories) never exceed the operator
+limit ``max_montecarlo_batch_bytes`` whatever the chunk size.  Each run's arithmetic does not
+depend on the other runs of its batch, so the columns are the same bit for bit whatever the
+batch and chunk sizes.
 """
 
 from __future__ import annotations
 
 import hashlib
+import re
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -16,8 +24,8 @@ import numpy as np
 from ..errors import InputError
 from .spec import MonteCarloSpec, parse_spec, run_seeds, sample_runs
 
-__all__ = ["ChunkTask", "run_chunk", "simulate_runs", "select_scenario", "dispersed_margins",
-           "runset_for", "data_inputs", "INDEX_COLUMNS", "MARGIN_COLUMNS"]
+__all__ = ["ChunkTask", "run_chunk", "simulate_runs", "simulate_chunk", "select_scenario", "dispersed_margins",
+           "runset_for", "data_inputs", "run_bytes", "batch_runs", "INDEX_COLUMNS", "MARGIN_COLUMNS"]
 
 #: Per-run index columns (units in the names) taken from the simulation.
 INDEX_COLUMNS = ("max_nozzle_deg", "max_nozzle_rate_deg_s", "time_saturated_s", "max_attitude_error_deg",
@@ -124,15 +132,19 @@ def _freq_range(design_result):
     return float(np.min(lo)) / 4.0, float(np.max(hi)) * 2.0
 
 
-def dispersed_margins(design_result, runs, frequency_range=None) -> dict:
+def dispersed_margins(design_result, runs, frequency_range=None, stack_runs: int = 1) -> dict:
     """Minimum stability margins over the schedule instants for each run of a RunSet.
 
     The loop of each run is the design's loop with its dispersed coefficients (Mα, Mβ, Mq, Zα,
     Zβ, bending ω and ζ factors), the plant at t + Δt (``time_shift_s``), the actuator bandwidth and
-    delay factors; gains and notch stay nominal.  Runs sharing the actuator are analysed in one
-    stacked call (runs × instants); otherwise one call per distinct actuator.  Returns columns
-    (n_runs,): min_gm_low_db, min_gm_high_db, min_pm_deg (|PM|), min_delay_margin_s, stable_all,
-    and ``passes`` (requirement → (n_runs,) bool over every instant).
+    delay factors; gains and notch stay nominal.  Runs sharing the actuator are analysed in
+    stacked calls of at most ``stack_runs`` runs (runs × instants); otherwise one call per
+    distinct actuator.  One run per call by default: a stack of m runs holds m times the
+    analysis arrays of the instants (6.4 MiB per run on the sample) for no gain in speed
+    (0.049 s per run for 1 to 25 runs, docs/montecarlo.md "Memory"); each run's margins are the
+    same bit for bit whatever the stack.  Returns columns (n_runs,): min_gm_low_db,
+    min_gm_high_db, min_pm_deg (|PM|), min_delay_margin_s, stable_all, and ``passes``
+    (requirement → (n_runs,) bool over every instant).
     """
     from ..model import build_loop_model, loop_model_from_design
     from ..stability import analyze_model
@@ -152,8 +164,10 @@ def dispersed_margins(design_result, runs, frequency_range=None) -> dict:
     inv = np.asarray(inv).reshape(-1)
     out = {c: np.zeros(n_runs) for c in MARGIN_COLUMNS}
     passes = {}
-    for gi, (om_s, dl_s) in enumerate(uniq):
-        idx = np.nonzero(inv == gi)[0]
+    stacks = [(om_s, dl_s, idx[i:i + max(1, int(stack_runs))])
+              for gi, (om_s, dl_s) in enumerate(uniq) for idx in [np.nonzero(inv == gi)[0]]
+              for i in range(0, idx.size, max(1, int(stack_runs)))]
+    for om_s, dl_s, idx in stacks:
         sub = runs.select(idx)
         m = idx.size
         t_plant = np.clip(t[None, :] + sub.time_shift_s[:, None], db.t_s[0], db.t_s[-1]).ravel()
@@ -226,6 +240,61 @@ def simulate_runs(design_result, spec: MonteCarloSpec, scenario, runs, *, freque
     return sim, cols
 
 
+#: Per-run arrays of ``simulate_batch`` per recorded sample: the histories of ``SIGNALS``, the
+#: kernel's record buffers (θ, α, θ_m, ω_m, u_c, β) and the q·α of the indexes.
+_PER_RECORD = 6 + 1
+
+
+def run_bytes(design_result, scenario, spec: MonteCarloSpec) -> int:
+    """Bytes one run takes in a ``simulate_batch`` call of the Monte Carlo (an upper estimate):
+    per recorded sample the histories and their buffers, per integration step the wind angle of
+    attack and the additive sensor faults (bias, drift, noise), each twice (the array and the
+    temporary that builds it)."""
+    from ..simulation.simulator import SIGNALS, _step_grid
+
+    dt, n_steps = _step_grid(design_result.project, scenario)[:2]
+    n_rec = n_steps // max(1, int(round(spec.record_step_s / dt))) + 1
+    n_additive = sum(f.kind in ("bias", "drift", "noise") for f in scenario.faults)
+    per_step = 2 * (int(scenario.wind.any) + n_additive)
+    return 8 * ((len(SIGNALS) + _PER_RECORD) * n_rec + per_step * (n_steps + 1))
+
+
+def batch_runs(design_result, scenario, spec: MonteCarloSpec, limits=None) -> int:
+    """Runs per ``simulate_batch`` call: as many as fit in ``max_montecarlo_batch_bytes``
+    (:func:`run_bytes` each), at least one."""
+    from ..limits import current_limits
+
+    lim = limits or current_limits()
+    return max(1, int(lim.max_montecarlo_batch_bytes // run_bytes(design_result, scenario, spec)))
+
+
+_RUN_WARNING = re.compile(r"run (\d+): ")
+
+
+def simulate_chunk(design_result, spec: MonteCarloSpec, scenario, runs, *, batch: int | None = None,
+                   frequency_range=None) -> tuple[dict, list]:
+    """(columns, warnings) of runs (indices), simulated in batches of ``batch`` runs (default
+    :func:`batch_runs`): only one batch's signals and histories are alive at a time.  A warning
+    about a run of a batch names its run number."""
+    runs = np.atleast_1d(np.asarray(runs, dtype=np.int64))
+    batch = max(1, int(batch or batch_runs(design_result, scenario, spec)))
+    fr = frequency_range
+    if fr is None and spec.stability:
+        fr = _freq_range(design_result)
+    parts, warnings = [], []
+    for i in range(0, runs.size, batch):
+        sub = runs[i:i + batch]
+        sim, cols = simulate_runs(design_result, spec, scenario, sub, frequency_range=fr)
+        for w in sim.warnings:
+            w = _RUN_WARNING.sub(lambda m: f"run {sub[int(m.group(1))]}: ", w, count=1) \
+                if _RUN_WARNING.match(w) else w
+            if w not in warnings:
+                warnings.append(w)
+        parts.append(cols)
+        del sim  # before the next batch is simulated
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, warnings
+
+
 def run_chunk(task: ChunkTask, design_result=None) -> dict:
     """Execute one chunk (the worker entry point): ``{"chunk", "columns", "warnings"}``.
 
@@ -238,5 +307,5 @@ def run_chunk(task: ChunkTask, design_result=None) -> dict:
         project, design_result = _project_and_design(task.project_text, task.base_dir, task.source, task.inputs)
     spec = parse_spec(project, **task.spec)
     scenario = select_scenario(project, spec.scenario)
-    sim, cols = simulate_runs(design_result, spec, scenario, np.arange(task.start, task.stop))
-    return {"chunk": task.chunk, "columns": cols, "warnings": list(sim.warnings)}
+    cols, warnings = simulate_chunk(design_result, spec, scenario, np.arange(task.start, task.stop))
+    return {"chunk": task.chunk, "columns": cols, "warnings": warnings}
