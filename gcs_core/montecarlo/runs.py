@@ -240,23 +240,27 @@ def simulate_runs(design_result, spec: MonteCarloSpec, scenario, runs, *, freque
     return sim, cols
 
 
-#: Per-run arrays of ``simulate_batch`` per recorded sample: the histories of ``SIGNALS``, the
-#: kernel's record buffers (θ, α, θ_m, ω_m, u_c, β) and the q·α of the indexes.
-_PER_RECORD = 6 + 1
+#: Per-run arrays per recorded sample besides the histories of ``SIGNALS``: the kernel's record
+#: buffers (θ, α, θ_m, ω_m, u_c, β), q·α and |q·α| of the indexes, and one spare.
+_PER_RECORD = 6 + 2 + 1
+#: Per-run working arrays that do not scale with the steps [B]: the plant blocks of the segment
+#: being integrated and their discretisation (a few (nx + 6)² matrices per run; 74 kB measured
+#: on the 9-state test project), the kernel state, the run's RunSet entries.
+_PER_RUN = 128 * 1024
 
 
 def run_bytes(design_result, scenario, spec: MonteCarloSpec) -> int:
     """Bytes one run takes in a ``simulate_batch`` call of the Monte Carlo (an upper estimate):
     per recorded sample the histories and their buffers, per integration step the wind angle of
     attack and the additive sensor faults (bias, drift, noise), each twice (the array and the
-    temporary that builds it)."""
+    temporary that builds it), and the working arrays of :data:`_PER_RUN`."""
     from ..simulation.simulator import SIGNALS, _step_grid
 
     dt, n_steps = _step_grid(design_result.project, scenario)[:2]
     n_rec = n_steps // max(1, int(round(spec.record_step_s / dt))) + 1
     n_additive = sum(f.kind in ("bias", "drift", "noise") for f in scenario.faults)
     per_step = 2 * (int(scenario.wind.any) + n_additive)
-    return 8 * ((len(SIGNALS) + _PER_RECORD) * n_rec + per_step * (n_steps + 1))
+    return 8 * ((len(SIGNALS) + _PER_RECORD) * n_rec + per_step * (n_steps + 1)) + _PER_RUN
 
 
 def batch_runs(design_result, scenario, spec: MonteCarloSpec, limits=None) -> int:

@@ -31,13 +31,14 @@ DISPERSIONS = {
 }
 
 
-def mc_project(folder, runs=6, chunk_size=2, seed=11, dispersions=None, **extra):
-    """Path of a stable synthetic project (no bending) with a ``montecarlo`` section."""
+def mc_project(folder, runs=6, chunk_size=2, seed=11, dispersions=None, scenario=None, **extra):
+    """Path of a stable synthetic project (no bending) with a ``montecarlo`` section; ``scenario``
+    replaces keys of :data:`SCENARIO`."""
     mc = {"runs": runs, "seed": seed, "chunk_size": chunk_size,
           "dispersions": DISPERSIONS if dispersions is None else dispersions}
     mc.update(extra)
-    return write_project(folder, overrides={"analysis.bending_modes": False, "scenarios": [SCENARIO],
-                                            "montecarlo": mc})
+    return write_project(folder, overrides={"analysis.bending_modes": False,
+                                            "scenarios": [dict(SCENARIO, **(scenario or {}))], "montecarlo": mc})
 
 
 def assert_same_columns(a: dict, b: dict, rtol=0.0):
