@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_montecarlo.py [--runs 16] [--chunk 8] [--duration 20]
     .venv/bin/python benchmarks/bench_montecarlo.py --memory [--before main] [--memory-runs 1000]
-                                                    [--growth-runs 2000 8000] [--growth-duration 0.5]
+                                                    [--growth-runs 2000 8000] [--growth-duration 0.5] [--jobs 1]
 
 **Throughput** (the default; ``--no-memory`` runs it alone): runs per second, in-process batched,
 on a 2-worker Dask LocalCluster, and a plain loop over single runs (the simulator called run by
@@ -26,7 +26,8 @@ Each prints its peak, its floor (the peak after importing the compiled kernels, 
 and the ratio to the naive peak; the ``montecarlo.csv`` of every case must be the same bytes
 (SHA-256).  Then the growth check: ``--growth-runs`` runs of a ``--growth-duration`` s scenario
 (chunks of 25, margins off, written to a folder) in this tree (and ``--before``): the peak must
-not grow with the run count beyond the result columns kept for the summary.
+not grow with the run count beyond the result columns kept for the summary.  ``--jobs N`` measures
+N cases at once (each is its own process, so each peak is still its own; only the times suffer).
 """
 
 from __future__ import annotations
@@ -145,24 +146,31 @@ def memory(args) -> int:
     if args.before:
         cases.append((f"before ({args.before}), chunk size 25", "before", 25, {}))
     print(f"peak RSS of {n} runs of the full flight (73 750 steps each), margins on, "
-          f"montecarlo.csv written (each case a fresh process):")
-    res = {}
-    for label, tree, chunk, env in cases:
-        r = res[label] = measure(trees[tree], project_text(n, chunk, True, None), work / f"m{len(res)}", **env)
-        naive = res[cases[0][0]]["peak"]
-        print(f"  {label:40s} peak {_mb(r['peak'])}  (floor {_mb(r['floor'])}, "
-              f"{(r['peak'] - r['floor']) / r['runs'] / 1e3:6.1f} kB/run above it)  {r['peak'] / naive:5.3f}x naive  "
-              f"{r['elapsed_s']:6.1f} s", flush=True)
-    same = len({r["sha256"] for r in res.values()}) == 1
-    print(f"  montecarlo.csv identical in every case (SHA-256): {same}")
-    print(f"growth: runs of a {args.growth_duration:g} s scenario, chunks of 25, margins off, written to a folder:")
-    grow = {}
-    for name, tree in trees.items():
-        for runs in args.growth_runs:
-            r = grow[(name, runs)] = measure(tree, project_text(runs, 25, False, args.growth_duration),
+          f"montecarlo.csv written (each case a fresh process, {args.jobs} at a time):")
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=args.jobs) as ex:  # each case is its own process: its own peak
+        futs = {label: ex.submit(measure, trees[tree], project_text(n, chunk, True, None), work / f"m{i}", **env)
+                for i, (label, tree, chunk, env) in enumerate(cases)}
+        grow_futs = {(name, runs): ex.submit(measure, tree, project_text(runs, 25, False, args.growth_duration),
                                              work / f"g_{name}_{runs}")
+                     for name, tree in trees.items() for runs in args.growth_runs}
+        res = {label: f.result() for label, f in futs.items()}
+        naive = res[cases[0][0]]["peak"]
+        for label, r in res.items():
+            print(f"  {label:40s} peak {_mb(r['peak'])}  (floor {_mb(r['floor'])}, "
+                  f"{(r['peak'] - r['floor']) / r['runs'] / 1e3:6.1f} kB/run above it)  "
+                  f"{r['peak'] / naive:5.3f}x naive  {r['elapsed_s']:6.1f} s", flush=True)
+        same = len({r["sha256"] for r in res.values()}) == 1
+        print(f"  montecarlo.csv identical in every case (SHA-256): {same}")
+        print(f"growth: runs of a {args.growth_duration:g} s scenario, chunks of 25, margins off, written to a "
+              "folder:")
+        grow = {k: f.result() for k, f in grow_futs.items()}
+    for name in trees:
+        for runs in args.growth_runs:
+            r = grow[(name, runs)]
             print(f"  {name:6s} {runs:7d} runs: peak {_mb(r['peak'])}  (floor {_mb(r['floor'])})  "
-                  f"{r['elapsed_s']:6.1f} s", flush=True)
+                  f"{r['elapsed_s']:6.1f} s")
         lo, hi = min(args.growth_runs), max(args.growth_runs)
         d = grow[(name, hi)]["peak"] - grow[(name, lo)]["peak"]
         print(f"  {name:6s} {lo} -> {hi} runs: peak {d / 1e6:+.1f} MB ({d / (hi - lo):+.0f} B per added run)")
@@ -183,6 +191,7 @@ def main():
     ap.add_argument("--memory-runs", type=int, default=1000, help="memory: full-flight runs per case (1000)")
     ap.add_argument("--growth-runs", type=int, nargs="+", default=[2000, 8000], help="memory: growth run counts")
     ap.add_argument("--growth-duration", type=float, default=0.5, help="memory: growth scenario length [s]")
+    ap.add_argument("--jobs", type=int, default=1, help="memory: cases measured at once (each its own process)")
     args = ap.parse_args()
     if not args.memory:
         throughput(args)
