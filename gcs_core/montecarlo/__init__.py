@@ -26,7 +26,8 @@ from .stats import (HistogramData, ScatterData, column_statistics, histogram_bin
                     wilson_interval)
 
 __all__ = ["run_montecarlo", "replay", "summarize", "load_results", "MonteCarloResult", "ReplayResult",
-           "ENV_SCHEDULER", "ChunkTask", "run_chunk", "simulate_runs", "simulate_chunk", "batch_runs", "run_bytes", "dispersed_margins", "runset_for",
+           "ENV_SCHEDULER", "ChunkTask", "run_chunk", "simulate_runs", "simulate_chunk", "batch_runs", "run_bytes",
+           "dispersed_margins", "runset_for",
            "select_scenario", "DISPERSIONS", "SUGGESTED_DISPERSIONS", "Dispersion", "Distribution",
            "MonteCarloSpec", "montecarlo_settings", "parse_spec", "run_seeds", "sample_runs", "HistogramData",
            "ScatterData", "column_statistics", "histogram_bins", "histogram_data", "scatter_data",

@@ -164,9 +164,11 @@ def dispersed_margins(design_result, runs, frequency_range=None, stack_runs: int
     inv = np.asarray(inv).reshape(-1)
     out = {c: np.zeros(n_runs) for c in MARGIN_COLUMNS}
     passes = {}
-    stacks = [(om_s, dl_s, idx[i:i + max(1, int(stack_runs))])
-              for gi, (om_s, dl_s) in enumerate(uniq) for idx in [np.nonzero(inv == gi)[0]]
-              for i in range(0, idx.size, max(1, int(stack_runs)))]
+    step = max(1, int(stack_runs))
+    stacks = []  # (actuator ω factor, delay factor, run indices) of each analyze_model call
+    for gi, (om_s, dl_s) in enumerate(uniq):
+        group = np.nonzero(inv == gi)[0]
+        stacks.extend((om_s, dl_s, group[i:i + step]) for i in range(0, group.size, step))
     for om_s, dl_s, idx in stacks:
         sub = runs.select(idx)
         m = idx.size
@@ -290,8 +292,9 @@ def simulate_chunk(design_result, spec: MonteCarloSpec, scenario, runs, *, batch
         sub = runs[i:i + batch]
         sim, cols = simulate_runs(design_result, spec, scenario, sub, frequency_range=fr)
         for w in sim.warnings:
-            w = _RUN_WARNING.sub(lambda m: f"run {sub[int(m.group(1))]}: ", w, count=1) \
-                if _RUN_WARNING.match(w) else w
+            m = _RUN_WARNING.match(w)  # "run K: …", K the place in the batch
+            if m:
+                w = f"run {sub[int(m.group(1))]}: {w[m.end():]}"
             if w not in warnings:
                 warnings.append(w)
         parts.append(cols)
