@@ -96,6 +96,20 @@ def select_scenario(project, name: str | None):
     return next((s for s in scs if not s.frozen), scs[0])
 
 
+def time_shift_range(spec: MonteCarloSpec) -> tuple[float, float]:
+    """(lowest, highest) time shift [s] any run of the spec can draw (the support of the
+    ``time_shift_s`` dispersion, (0, 0) without it): the simulator cuts its segments for this
+    range rather than for the runs of one batch, so a run's results never depend on its batch."""
+    from .spec import DISPERSIONS
+
+    for d in spec.dispersions:
+        if DISPERSIONS[d.key][0] == "time_shift_s":
+            lo, hi = d.dist.support()
+            scale = DISPERSIONS[d.key][2]
+            return lo * scale, hi * scale
+    return 0.0, 0.0
+
+
 def runset_for(spec: MonteCarloSpec, runs) -> tuple:
     """(RunSet, inputs) for run indices ``runs``: inputs maps CSV column → drawn values."""
     from ..simulation import RunSet
@@ -205,7 +219,8 @@ def simulate_runs(design_result, spec: MonteCarloSpec, scenario, runs, *, freque
 
     runs = np.atleast_1d(np.asarray(runs, dtype=np.int64))
     rs, inputs = runset_for(spec, runs)
-    sim = simulate_batch(design_result, scenario, rs, record_step_s=spec.record_step_s)
+    sim = simulate_batch(design_result, scenario, rs, record_step_s=spec.record_step_s,
+                         time_shift_range=time_shift_range(spec))
     req = design_result.project.requirements
     cols = {"run": runs, "run_seed": rs.seed.copy()}
     cols.update(inputs)

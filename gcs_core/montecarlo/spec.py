@@ -77,6 +77,12 @@ class Distribution:
             u = a + u * (b - a)
         return self.mean + self.sigma * ndtri(u)
 
+    def support(self) -> tuple[float, float]:
+        """(lowest, highest) value a draw can take: the bounds of :meth:`from_uniform` over its
+        whole (clipped) input range."""
+        lo, hi = self.from_uniform(np.array([0.0, 1.0]))
+        return float(lo), float(hi)
+
     @property
     def expected_mean(self) -> float:
         return 0.5 * (self.low + self.high) if self.kind == "uniform" else self.mean

@@ -686,7 +686,8 @@ def _kernel_digital(ctrl, fopt):
 def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None, *,
                    record_step_s: float | None = None, param_step_s: float | None = None,
                    param_tol: float | None = None, plant: str | None = None, bending: bool | None = None,
-                   progress=None, engine: str = "numba") -> SimulationResult:
+                   progress=None, engine: str = "numba",
+                   time_shift_range: tuple[float, float] | None = None) -> SimulationResult:
     """Simulate ``runs`` (default: one nominal run) of ``scenario`` on ``design_result``.
 
     Parameters
@@ -705,6 +706,10 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
     engine : "numba" (default: the compiled step loop of :mod:`.kernel`, runs split over the
         threads of :mod:`gcs_core.threads`) or "numpy" (:mod:`.reference`, the same arithmetic
         vectorised over runs; ~1e-12 agreement).
+    time_shift_range : (lowest, highest) time shift [s] the segments are cut for (the events at
+        t_e − Δt for Δt in {0, lowest, highest}); default the batch's own extremes.  A Monte Carlo
+        passes its dispersion's support, so that a run's results never depend on the other runs
+        of its batch.
     """
     if engine not in ("numba", "numpy"):
         raise InputError(f"simulate_batch: engine must be 'numba' or 'numpy', got {engine!r}")
@@ -717,7 +722,11 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
     _check_noise_rates(design_result, scenario, dt)
     t = scenario.t0 + dt * np.arange(n_steps + 1)
     windows = integrator_windows(design_result)
-    shifts = tuple(sorted({0.0, float(np.min(runs.time_shift_s)), float(np.max(runs.time_shift_s))}))
+    if time_shift_range is None:
+        time_shift_range = (float(np.min(runs.time_shift_s)), float(np.max(runs.time_shift_s)))
+    elif np.any(runs.time_shift_s < time_shift_range[0]) or np.any(runs.time_shift_s > time_shift_range[1]):
+        raise InputError(f"time_shift_range {time_shift_range} does not contain every run's time shift")
+    shifts = tuple(sorted({0.0, float(time_shift_range[0]), float(time_shift_range[1])}))
     segs = segment_steps(design_result, scenario, n_steps, dt,
                          breakpoints=_breakpoints(design_result, scenario, shifts, windows), shifts=shifts,
                          tol=DEFAULT_TOL if param_tol is None else param_tol,

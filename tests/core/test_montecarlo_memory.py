@@ -157,3 +157,22 @@ def test_time_shifted_runs_do_not_depend_on_the_batch():
     together, _ = simulate_chunk(res, spec, sc, np.arange(3), batch=3)
     alone, _ = simulate_chunk(res, spec, sc, np.arange(3), batch=1)
     assert_same_columns(together, alone, rtol=0.0)
+
+
+@pytest.mark.parametrize("dist, expected", [
+    ({"dist": "uniform", "low": -1.5, "high": 0.5}, (-1.5, 0.5)),
+    ({"dist": "normal", "mean": 0.2, "sigma": 1.0, "truncate_sigma": 3.0}, (-2.8, 3.2)),
+])
+def test_time_shift_range_is_the_support_of_the_dispersion(dist, expected):
+    """The range the simulator cuts its segments for: the dispersion's support written out
+    (uniform: its bounds; truncated normal: mean ± k·σ)."""
+    from gcs_core.montecarlo.runs import time_shift_range
+    from gcs_core.samples import sample_path
+    from gcs_core.project import load_project
+
+    project = load_project(sample_path("vls_pitch")).updated(
+        "montecarlo", {"runs": 2, "dispersions": {"time_shift_s": dist}})
+    lo, hi = time_shift_range(parse_spec(project))
+    assert (lo, hi) == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    assert time_shift_range(parse_spec(load_project(sample_path("vls_pitch")).updated(
+        "montecarlo", {"runs": 2}))) == (0.0, 0.0)
