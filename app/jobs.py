@@ -384,9 +384,12 @@ class MCRun:
 
 
 def run_montecarlo_request(req: MCRequest) -> MCRun:
-    """The Monte Carlo of a request, in process on the session's own design (sessions run at once:
-    no design shared through the core's per-process cache)."""
+    """The Monte Carlo of a request on the session's own design (sessions run at once: no design
+    shared through the core's per-process cache): in process, or on the Dask cluster of
+    ``app/cluster.py`` when one is named."""
+    from .cluster import dask_scheduler
+
     result = run_montecarlo(req.project, runs=req.runs, seed=req.seed, chunk_size=req.chunk_size,
                             scenario=req.scenario, progress=req.progress, cancel=req.cancel,
-                            design_result=req.design_result)
+                            design_result=req.design_result, scheduler=dask_scheduler())
     return MCRun(req, result)

@@ -264,8 +264,11 @@ def _iter_processes(tasks, workers, cancel):
         ex.shutdown(wait=True, cancel_futures=True)
 
 
-def _iter_dask(tasks, scheduler, cancel, retries, fingerprint):
-    """Chunks as Dask tasks, at most twice the cluster's threads (at least 8) submitted at once."""
+def _iter_dask(tasks, scheduler, cancel, retries, fingerprint, design_result=None):
+    """Chunks as Dask tasks, at most twice the cluster's threads (at least 8) submitted at once.
+    With ``design_result`` (the caller's own design: an app session's, with its uploaded
+    database or gain edits) that design is sent to the cluster once and every chunk runs on it;
+    without, each worker rebuilds the design from the project text and checks the input files."""
     from distributed import Client, as_completed
 
     import uuid
@@ -276,9 +279,11 @@ def _iter_dask(tasks, scheduler, cancel, retries, fingerprint):
     live: set = set()
     tasks = iter(tasks)
 
+    shared = None if design_result is None else client.scatter(design_result, hash=False)
+
     def submit(batch):
-        futs = [client.submit(run_chunk, t, key=f"gcs-montecarlo-{tag}-{t.chunk}", retries=retries, pure=False)
-                for t in batch]
+        futs = [client.submit(run_chunk, t, shared, key=f"gcs-montecarlo-{tag}-{t.chunk}", retries=retries,
+                              pure=False) for t in batch]
         live.update(futs)
         return futs
 
@@ -315,11 +320,13 @@ def run_montecarlo(project, *, runs=None, seed=None, chunk_size=None, scenario=N
     total_runs)`` is called after each chunk; ``cancel`` (a ``threading.Event`` or a callable
     returning True) stops after the current chunk(s), as does KeyboardInterrupt: the finished runs
     are kept and summarised.  ``design_result`` reuses an existing design (else the project is
-    designed here, once).  The run count obeys ``Limits.max_montecarlo_runs`` (a request of the
+    designed here, once); on a Dask cluster it is sent to the workers, so that the runs use that very
+    design (a session's uploaded database or gain edits included).  The run count obeys ``Limits.max_montecarlo_runs`` (a request of the
     served app, the default) or, with ``batch``, ``max_montecarlo_runs_batch`` (``gcs montecarlo``).
     """
     from ..pipeline import design
 
+    callers_design = design_result
     spec = parse_spec(project, runs=runs, seed=seed, chunk_size=chunk_size, scenario=scenario)
     check_montecarlo_runs(spec.runs, source=project.source, batch=batch,
                           key="--runs" if runs is not None else "key 'montecarlo.runs'")
@@ -336,7 +343,7 @@ def run_montecarlo(project, *, runs=None, seed=None, chunk_size=None, scenario=N
     tasks = (ChunkTask(text, base, project.source, settings, c, *spec.chunk_bounds(c), inputs)
              for c in range(spec.n_chunks) if c not in done)
     if scheduler is not None:
-        it = _iter_dask(tasks, scheduler, cancel, retries, fp)
+        it = _iter_dask(tasks, scheduler, cancel, retries, fp, callers_design)
     elif workers and workers > 1:
         it = _iter_processes(tasks, workers, cancel)
     else:
