@@ -8,7 +8,9 @@ not depend on the sample data use this.
 from __future__ import annotations
 
 import copy
+import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -92,3 +94,12 @@ class _Delete:
 
 #: Use as an override value to remove a key.
 _DELETE = DELETE = _Delete()
+
+
+def zip_bytes(members: dict) -> bytes:
+    """A deflated zip archive of ``{member name: text}`` (uploads of physical-file folders)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, text in members.items():
+            zf.writestr(name, text)
+    return buf.getvalue()

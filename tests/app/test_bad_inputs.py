@@ -7,12 +7,10 @@ session's project, database and design are the ones it had."""
 from __future__ import annotations
 
 import asyncio
-import io
 import json
 import re
 import sys
 import tempfile
-import zipfile
 from pathlib import Path
 
 import pytest
@@ -22,6 +20,7 @@ from app.state import ProjectState
 from gcs_core.limits import current_limits
 from gcs_core.samples import samples_dir
 from loop_doc import FakeDoc, until
+from synthetic import zip_bytes
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = [{"name": "step at 55 s", "reference": {"type": "step", "amplitude_deg": 1.0, "start_s": 0.2},
@@ -29,17 +28,11 @@ SCENARIOS = [{"name": "step at 55 s", "reference": {"type": "step", "amplitude_d
 CSV_HEAD = "t_s,M_alpha,M_beta\n"
 
 
-def _zip(members: dict) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name, text in members.items():
-            zf.writestr(name, text)
-    return buf.getvalue()
 
 
 def _corrupt_zip() -> bytes:
     """A zip whose member data is damaged (its directory is intact): the CRC check fails on reading."""
-    data = bytearray(_zip({"trajectory.csv": "t_s,altitude_m\n" + "0,0\n" * 5000}))
+    data = bytearray(zip_bytes({"trajectory.csv": "t_s,altitude_m\n" + "0,0\n" * 5000}))
     data[60:90] = b"\xff" * 30
     return bytes(data)
 
@@ -76,9 +69,9 @@ CASES = [
     ("upload: neither csv nor zip", _upload_db(b"abc", "db.xlsx"), ["db.xlsx", ".csv", ".zip"]),
     ("zip: not a zip", _upload_db(b"PK\x03\x04 not really", "x.zip"), ["x.zip", "not a valid zip"]),
     ("zip: damaged member", _upload_db(_corrupt_zip(), "damaged.zip"), ["damaged.zip", "trajectory.csv"]),
-    ("zip: path traversal", _upload_db(_zip({"../vehicle.json": "{}"}), "x.zip"), ["x.zip", "'..'"]),
+    ("zip: path traversal", _upload_db(zip_bytes({"../vehicle.json": "{}"}), "x.zip"), ["x.zip", "'..'"]),
     ("zip: expands past max_database_bytes", _upload_db(
-        _zip({"trajectory.csv": "0" * (current_limits().max_database_bytes + 10)}), "bomb.zip"),
+        zip_bytes({"trajectory.csv": "0" * (current_limits().max_database_bytes + 10)}), "bomb.zip"),
      ["bomb.zip", "expands", "GCS_MAX_DATABASE_BYTES"]),
     ("json: syntax error", _upload_project('{"name": ', "p.json"), ["p.json", "invalid JSON", "line 1"]),
     ("json: NaN", _upload_project(_project_text().replace('"R": 0.4', '"R": NaN')), ["p.json", "NaN"]),

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import io
 import json
-import zipfile
 
 import numpy as np
 import pytest
@@ -13,6 +11,7 @@ from gcs_core.errors import InputError
 from gcs_core.samples import samples_dir
 
 from app.state import ProjectState
+from synthetic import zip_bytes
 
 
 def closed_loop_poly(M_alpha, M_beta, KP, KI, KD):
@@ -145,12 +144,6 @@ def test_csv_that_does_not_cover_the_schedule_is_rejected(state):
     assert state.database is db
 
 
-def _zip(members: dict) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name, text in members.items():
-            zf.writestr(name, text)
-    return buf.getvalue()
 
 
 def _physical_files():
@@ -162,7 +155,7 @@ def test_physical_zip_upload(project_file):
     state = ProjectState(strict_paths=True)
     state.load_project_file(project_file({"schedule.t_end_s": 60.0}))
     files = _physical_files()
-    state.upload_database(_zip({f"vls/{k}": v for k, v in files.items()}), "vls.zip")
+    state.upload_database(zip_bytes({f"vls/{k}": v for k, v in files.items()}), "vls.zip")
     assert state.project.data["database"] == {"physical": "vls"}
     assert state.database.n_bending == 2 and state.database.source == "vls.zip"
     assert state.modified
@@ -180,7 +173,7 @@ def test_physical_zip_whose_design_fails_is_rejected(state):
     files["propulsion.csv"] = "\n".join(out) + "\n"
     db = state.database
     with pytest.raises(InputError, match=r"M_beta.*t = 50 s"):
-        state.upload_database(_zip(files), "vls.zip")
+        state.upload_database(zip_bytes(files), "vls.zip")
     assert state.database is db
 
 
@@ -194,7 +187,7 @@ def test_physical_zip_whose_design_fails_is_rejected(state):
 def test_bad_zip_is_rejected(state, members, needle):
     db = state.database
     with pytest.raises(InputError, match=needle if needle != "'..'" else r"'\.\.'"):
-        state.upload_database(_zip(members), "x.zip")
+        state.upload_database(zip_bytes(members), "x.zip")
     assert state.database is db
 
 
@@ -203,7 +196,7 @@ def test_zip_bomb_and_oversize_upload_are_rejected(state, monkeypatch):
 
     lim = current_limits()
     db = state.database
-    bomb = _zip({"trajectory.csv": "0" * (lim.max_database_bytes + 10)})
+    bomb = zip_bytes({"trajectory.csv": "0" * (lim.max_database_bytes + 10)})
     with pytest.raises(InputError, match="expands.*GCS_MAX_DATABASE_BYTES"):
         state.upload_database(bomb, "bomb.zip")
     with pytest.raises(InputError, match="limit.*GCS_MAX_UPLOAD_BYTES"):
