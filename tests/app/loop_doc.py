@@ -34,3 +34,15 @@ async def until(predicate, timeout_s: float = 60.0, poll_s: float = 0.01) -> flo
             raise AssertionError(f"not true after {timeout_s:g} s: {predicate}")
         await asyncio.sleep(poll_s)
     return time.monotonic() - t0
+
+
+def run_loop(main):
+    """``asyncio.run(main())`` in a thread of its own, and its result (or its exception).
+
+    A fresh thread has no running loop even when the test's thread has one: the sync Playwright
+    API of the UI tests keeps a loop running in the thread of the xdist worker that ran them, and
+    ``asyncio.run`` refuses to start beside it."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="test-loop") as ex:
+        return ex.submit(asyncio.run, main()).result()

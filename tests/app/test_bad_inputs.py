@@ -19,7 +19,7 @@ from app.guard import guarded
 from app.state import ProjectState
 from gcs_core.limits import current_limits
 from gcs_core.samples import samples_dir
-from loop_doc import FakeDoc, until
+from loop_doc import FakeDoc, run_loop, until
 from synthetic import zip_bytes
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -115,7 +115,7 @@ def test_bad_input_is_one_clear_notification_and_the_session_keeps_its_work(proj
         await until(lambda: not s.working)
         return s, before, s.messages[n:]
 
-    s, before, messages = asyncio.run(main())
+    s, before, messages = run_loop(main)
     assert [level for level, _ in messages] == ["error"], messages
     text = messages[0][1]
     assert "\n" not in text and "internal error" not in text, text

@@ -11,7 +11,7 @@ import param
 import pytest
 
 from app.jobs import Job
-from loop_doc import FakeDoc
+from loop_doc import FakeDoc, run_loop
 
 
 class Store(param.Parameterized):
@@ -40,7 +40,7 @@ def test_flag_follows_the_job_and_the_result_is_applied_once():
         while job.scheduler.busy:
             await asyncio.sleep(0.005)
 
-    asyncio.run(main())
+    run_loop(main)
     assert errors == [] and store.value == 4 and not store.running
     # the result of 1 arrives while 2 waits (flag stays on), then 2 clears it, in the same update
     assert updates[1:] == [{"value": 2}, {"value": 4, "running": False}]
@@ -56,7 +56,7 @@ def test_error_is_reported_clears_the_flag_and_keeps_the_result():
         while job.scheduler.busy:
             await asyncio.sleep(0.005)
 
-    asyncio.run(main())
+    run_loop(main)
     assert [str(e) for e in errors] == ["bad request"] and store.value == 10 and not store.running
 
 

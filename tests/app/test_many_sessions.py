@@ -20,6 +20,7 @@ from dataclasses import replace
 import pytest
 from server_helpers import free_port, panel_serve_command, serve
 from ws_client import WsSession
+from loop_doc import run_loop
 
 GAINS_TAB = 3  # "Gain tables" in app.layout.TAB_NAMES
 WAIT_S = 180.0
@@ -82,7 +83,7 @@ def run_sessions(url: str, n: int, changes: int) -> None:
             for s in sessions:
                 await s.close()
 
-    received = asyncio.run(main())
+    received = run_loop(main)
     for k, values in enumerate(received):
         own = [initial] + [oracle[10.0 ** x] for x in xs[k]]
         others = [oracle[10.0 ** x] for j, row in enumerate(xs) if j != k for x in row]
@@ -110,7 +111,7 @@ def test_a_session_opens_with_the_first_tab_and_builds_a_tab_when_first_shown(wa
             finally:
                 await s.close()
 
-        kp = asyncio.run(main())
+        kp = run_loop(main)
     assert math.isclose(float(kp[0]), kp0_of([0.4])[0.4], rel_tol=1e-9)
 
 

@@ -19,7 +19,7 @@ from app.state import ProjectState
 from app.throttle import LatestWins
 from gcs_core.errors import InputError
 from gcs_core.limits import current_limits
-from loop_doc import FakeDoc, until
+from loop_doc import FakeDoc, run_loop, until
 
 #: Short frozen-time scenarios: one Monte Carlo run takes a few milliseconds.
 SCENARIOS = [{"name": "step at 55 s", "reference": {"type": "step", "amplitude_deg": 1.0, "start_s": 0.2},
@@ -49,7 +49,7 @@ def test_jobs_run_in_the_bounded_pool_and_not_on_the_loop():
             await until(lambda: not sched.busy)
         return threading.current_thread().name
 
-    loop_thread = asyncio.run(main())
+    loop_thread = run_loop(main)
     assert seen and all(name.startswith("gcs-job") for name in seen) and loop_thread not in seen
     assert server_executor()._max_workers == current_limits().max_jobs_per_server
     assert SLOTS.running == 0
@@ -74,7 +74,7 @@ def test_slots_are_counted_per_session_and_released_in_the_worker(monkeypatch):
         gate.set()
         await task
 
-    asyncio.run(main())
+    run_loop(main)
     assert a.running == 1  # released by the worker when the job returned
     for slot in held[1:]:
         slot.release()
@@ -108,7 +108,7 @@ def test_a_session_past_its_quota_is_refused_and_the_chain_waits(project_file, m
         assert s.design_result.lq.R == 2.0 * R0 and s.mc_run is not None and s.mc_run.result.cancelled
         assert sum("waits for a free job slot" in m for _, m in s.messages) == 1
 
-    asyncio.run(main())
+    run_loop(main)
     assert SLOTS.running == 0
 
 
@@ -129,7 +129,7 @@ def test_a_full_server_refuses_another_sessions_job(project_file, monkeypatch):
         await until(lambda: not b.working, 60)
         assert b.mc_run is not None and b.mc_run.result.n_done == 4
 
-    asyncio.run(main())
+    run_loop(main)
     assert SLOTS.running == 0
 
 
@@ -158,7 +158,7 @@ def test_a_destroyed_session_cancels_its_jobs_and_the_pool_becomes_idle(project_
         assert s.mc_run is None and s.scenario_results == {} and s.messages == messages
         return waited, time.monotonic() - t0
 
-    waited, _ = asyncio.run(main())
+    waited, _ = run_loop(main)
     assert waited < 60
     assert not [th for th in threading.enumerate() if th.name.startswith("gcs-job") and _busy(th)]
 

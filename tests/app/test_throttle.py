@@ -10,7 +10,7 @@ import time
 import pytest
 
 from app.throttle import LatestWins
-from loop_doc import FakeDoc
+from loop_doc import FakeDoc, run_loop
 
 
 @pytest.mark.parametrize("compute_s,gap_s,n", [(0.04, 0.004, 25), (0.01, 0.0, 40), (0.002, 0.01, 8)])
@@ -36,7 +36,7 @@ def test_latest_wins_never_queues_stale_work(compute_s, gap_s, n):
             await asyncio.sleep(0.005)
         return sched, threading.get_ident()
 
-    sched, loop_ident = asyncio.run(main())
+    sched, loop_ident = run_loop(main)
     assert applied[-1] == n - 1, "the newest request is always computed and applied"
     assert applied == sorted(applied) and len(set(applied)) == len(applied), "results arrive in order, once"
     assert sched.computed == len(applied) and sched.computed + sched.dropped == sched.submitted == n
@@ -64,7 +64,7 @@ def test_errors_are_reported_and_the_scheduler_recovers():
         while sched.busy:
             await asyncio.sleep(0.005)
 
-    asyncio.run(main())
+    run_loop(main)
     assert [str(e) for e in errors] == ["bad request 1"] and applied == [2]
 
 
