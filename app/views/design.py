@@ -43,6 +43,10 @@ class LogSlider(pn.viewable.Viewer):
     def _from_slider(self, event):
         if self._guard:
             return
+        if abs(event.new - math.log10(self.value)) <= 0.5 * self.slider.step + 1e-12:
+            # the browser's echo of a value set here (a typed entry), snapped to the slider's step:
+            # not a move of the user's, so the typed value stays
+            return
         self._set(10.0 ** event.new, source="slider")
 
     def _from_entry(self, event):
