@@ -400,14 +400,9 @@ class StabilityView(TabView):
         tt = np.broadcast_to(d.t_s[:, None], d.poles.shape)
         self.src_zpoles.data = {"re": d.poles.real[keep], "im": d.poles.imag[keep], "t": tt[keep]}
         spec = self.state.project.digital_controller
-        f = d.flex
-        rows = []
-        for j in range(f.aliased.shape[1]):
-            a = np.asarray(f.aliased[:, j], bool)
-            if np.any(a):
-                rows.append(f"| mode {j + 1} | {d.t_s[a][0]:g} – {d.t_s[a][-1]:g} s ({int(a.sum())} instants) | "
-                            f"{np.min(f.apparent_rad_s[a, j]):.4g} – {np.max(f.apparent_rad_s[a, j]):.4g} rad/s | "
-                            f"{np.max(f.gain_db[a, j]):.3g} dB |")
+        rows = [f"| mode {m.mode} | {m.t_first_s:g} – {m.t_last_s:g} s ({m.n_instants} instants) | "
+                f"{m.folded_min_rad_s:.4g} – {m.folded_max_rad_s:.4g} rad/s | {m.max_gain_db:.3g} dB |"
+                for m in d.aliased_modes()]
         aliasing = ("\n\n**Aliasing** (bending modes above the Nyquist frequency, folded into (0, π/T]):\n\n"
                     "| mode | when | folded frequency | largest loop gain there |\n|---|---|---|---|\n"
                     + "\n".join(rows)) if rows else " No bending mode is above the Nyquist frequency."

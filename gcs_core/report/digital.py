@@ -89,17 +89,9 @@ def _margins_table(stab, d) -> tuple[Table, list[Check]]:
 
 
 def _aliasing_table(d) -> Table:
-    f = d.flex
-    rows = []
-    for j in range(f.aliased.shape[1]):
-        a = np.asarray(f.aliased[:, j], bool)
-        if not np.any(a):
-            continue
-        t = d.t_s[a]
-        rows.append((f"mode {j + 1}", f"{fmt_time(t[0])} – {fmt_time(t[-1])} ({int(a.sum())} instants)",
-                     f"{fmt(np.min(f.apparent_rad_s[a, j]))} – {fmt(np.max(f.apparent_rad_s[a, j]))} rad/s",
-                     f"{fmt(np.max(f.gain_db[a, j]))} dB",
-                     ", ".join(f"{c}: {k}" for c, k in zip(*np.unique(f.cls[a, j].astype(str), return_counts=True)))))
+    rows = [(f"mode {m.mode}", f"{fmt_time(m.t_first_s)} – {fmt_time(m.t_last_s)} ({m.n_instants} instants)",
+             f"{fmt(m.folded_min_rad_s)} – {fmt(m.folded_max_rad_s)} rad/s", f"{fmt(m.max_gain_db)} dB",
+             ", ".join(f"{c}: {k}" for c, k in m.classes)) for m in d.aliased_modes()]
     note = (f"Modes above the Nyquist frequency {fmt(d.nyquist_rad_s)} rad/s fold to ω_a in (0, π/T]; the loop gain "
             "there is |L(e^(jω_a T))|." if rows else
             f"No bending mode is above the Nyquist frequency {fmt(d.nyquist_rad_s)} rad/s at any instant.")

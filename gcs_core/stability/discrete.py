@@ -365,6 +365,23 @@ def _flex(loop: DiscreteLoop, g: DiscreteGrid, poles, hidden, flex_gain_db, flex
 
 
 @dataclass(frozen=True)
+class AliasedMode:
+    """A bending mode above the Nyquist frequency: ``mode`` (1-based), the first and last such
+    instant ``t_first_s``/``t_last_s`` [s] and their count ``n_instants``, the folded frequency
+    range ``folded_min_rad_s``/``folded_max_rad_s`` [rad/s], the largest loop gain there
+    ``max_gain_db`` [dB], and ``classes`` ((class, instants), …) of its flex figures."""
+
+    mode: int
+    t_first_s: float
+    t_last_s: float
+    n_instants: int
+    folded_min_rad_s: float
+    folded_max_rad_s: float
+    max_gain_db: float
+    classes: tuple
+
+
+@dataclass(frozen=True)
 class DiscreteStabilityResult:
     """Sampled-data figures at each of n instants ((n,) arrays unless said), the discrete
     counterparts of :class:`~gcs_core.stability.analysis.StabilityResult`'s:
@@ -412,6 +429,21 @@ class DiscreteStabilityResult:
     @property
     def delay_margin_samples(self) -> np.ndarray:
         return self.delay_margin_s / self.sample_s
+
+    def aliased_modes(self) -> tuple[AliasedMode, ...]:
+        """Each bending mode that is above the Nyquist frequency at some instant, summarised over
+        those instants (reports and the app format these)."""
+        f = self.flex
+        out = []
+        for j in range(f.aliased.shape[1]):
+            a = np.asarray(f.aliased[:, j], bool)
+            if np.any(a):
+                cls, counts = np.unique(f.cls[a, j].astype(str), return_counts=True)
+                t = self.t_s[a]
+                out.append(AliasedMode(j + 1, float(t[0]), float(t[-1]), int(a.sum()),
+                                       float(np.min(f.apparent_rad_s[a, j])), float(np.max(f.apparent_rad_s[a, j])),
+                                       float(np.max(f.gain_db[a, j])), tuple(zip(cls.tolist(), counts.tolist()))))
+        return tuple(out)
 
     @property
     def passed(self) -> bool:
