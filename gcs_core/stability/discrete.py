@@ -33,7 +33,7 @@ from .grid import feature_band
 from .margins import CrossingTable, Crossings, _illinois, group_extreme, phase_margins, stability_interval, wrap180
 from .discrete_loop import DiscreteLoop, discrete_loop
 
-__all__ = ["DiscreteStabilityResult", "DiscreteGrid", "analyze_discrete", "discrete_grid", "discrete_columns",
+__all__ = ["DiscreteStabilityResult", "AliasedMode", "DiscreteGrid", "analyze_discrete", "discrete_grid", "discrete_columns",
            "folded_rad_s"]
 
 #: Points of the dense cluster around each apparent mode / section feature, and its half-width
