@@ -102,10 +102,13 @@ def test_per_instant_shift_and_vehicle_hook(vls_pitch):
 
 
 def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
-    """The simulator's controller block gets the notch of the rule: a frozen flight at 101 s whose
-    run is shifted by +2 s keeps the notch at ω₁(101 s), as shifted_loop_model gives it."""
+    """The simulator's continuous controller block gets the notch of the rule: a frozen flight at
+    101 s whose run is shifted by +2 s keeps the notch at ω₁(101 s), as shifted_loop_model gives
+    it.  (The sampled controller's notch keeps nominal time too: test_simulation_sampled.py.)"""
     import gcs_core.simulation.simulator as sim
     from gcs_core.simulation import RunSet, parse_scenarios
+
+    vls_pitch = design(vls_pitch.project.updated("controller", {"sample_s": None}))
 
     seen = []
     real = sim._c_units

@@ -42,7 +42,7 @@ def sampled():
 def test_the_section_exists_only_for_a_sampled_controller(sampled):
     _, _, report = sampled
     assert [s.id for s in _sections(report) if s.id == "stability-digital"] == ["stability-digital"]
-    result = design(load_project(sample_path("vls_pitch")))
+    result = design(load_project(sample_path("vls_pitch")).updated("controller", {"sample_s": None}))
     plain = build_report(ResultBundle(result, analyze(result, mode_dispersions=False)), compute=False,
                          date="2026-01-01T00:00:00Z")
     assert not [s for s in _sections(plain) if s.id == "stability-digital"]

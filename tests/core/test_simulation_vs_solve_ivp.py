@@ -179,7 +179,9 @@ class Loop:
 
 @pytest.fixture(scope="module")
 def flight():
-    design_result = design(load_project("sample_projects/vls_pitch.json"))
+    # the continuous controller of this file's ODE (the sample's 100 Hz flight computer is checked
+    # against its own difference equations in test_simulation_sampled.py)
+    design_result = design(load_project("sample_projects/vls_pitch.json").updated("controller", {"sample_s": None}))
     scen = next(s for s in parse_scenarios(design_result.project) if s.wind.gust is not None and not s.frozen)
     raw = next(s for s in design_result.project.scenarios if s["name"] == scen.name)
     sim = simulate_batch(design_result, scen)
