@@ -46,6 +46,23 @@ JS_CHANGED = """
 """
 
 
+JS_LOG_SLIDER_SYNCED = """
+([key]) => {
+  const doc = window.Bokeh && window.Bokeh.documents[0];
+  if (!doc) return false;
+  let slider = null, entry = null;
+  for (const m of doc.all_models) {
+    const cls = m.css_classes || [];
+    if (cls.includes(`gcs-slider-${key}`)) slider = m;
+    if (cls.includes(`gcs-entry-${key}`)) entry = m;
+  }
+  if (!slider || !entry || entry.value == null) return false;
+  const want = Math.pow(10, slider.value);
+  return Math.abs(entry.value - want) <= 1e-3 * Math.abs(want);
+}
+"""
+
+
 def open_app(page, url, timeout_ms=60_000):
     page.goto(url)
     page.wait_for_selector(".bk-tab", timeout=timeout_ms)
@@ -84,6 +101,13 @@ def drag_slider(page, css_class, dx, steps=12):
     page.mouse.down()
     page.mouse.move(x + dx, y, steps=steps)
     page.mouse.up()
+
+
+def wait_log_slider_synced(page, key, timeout_ms=30_000):
+    """Wait until the typed entry of the log slider ``key`` (``gcs-slider-<key>``/``gcs-entry-<key>``)
+    shows the slider's position: the server has handled every value of a drag (each one rewrites the
+    entry), so a value typed now is not overwritten by the echo of a late drag message."""
+    page.wait_for_function(JS_LOG_SLIDER_SYNCED, arg=[key], timeout=timeout_ms)
 
 
 def type_entry(page, css_class, value):

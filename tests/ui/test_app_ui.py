@@ -79,6 +79,7 @@ def test_r_slider_and_entry_change_the_kp_plot(app_page):
     before = drv.column(page, "gains_KP", "y")
     drv.drag_slider(page, "gcs-slider-r", 60)
     drv.wait_changed(page, "gains_KP", "y", before)
+    drv.wait_log_slider_synced(page, "r")
     after_drag = drv.column(page, "gains_KP", "y")
     assert np.all(np.asarray(after_drag) < np.asarray(before)), "a larger R gives smaller gains"
     # typed entry: the plot shows exactly the gains of the core for that R (independent of the slider)
