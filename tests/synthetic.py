@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 BASE_PROJECT = {
-    "schema_version": 1,
+    "schema_version": 2,
     "name": "synthetic",
     "plane": "pitch",
     "database": {"coefficients": "coefficients.csv"},
@@ -25,7 +25,7 @@ BASE_PROJECT = {
     "actuator": {"omega_rad_s": 60.0, "zeta": 0.7, "delay_s": 0.012, "max_deflection_deg": 3.0,
                  "max_rate_deg_s": 20.0},
     "sensors": {"rate_gyro": {"omega_rad_s": 150.0, "zeta": 0.7}},
-    "notch": None,
+    "filters": [],
     "analysis": {"plant": "detailed", "bending_modes": True},
     "requirements": {"gm_low_db": 6.0, "gm_high_db": 6.0, "pm_deg": 30.0, "rise_time_s": [0.3, 3.0],
                      "overshoot_pct": 30.0, "nozzle_max_deg": 3.0},
@@ -64,8 +64,12 @@ def coefficient_columns(t=None, n_modes=1, seed=None):
 def write_project(folder, overrides=None, columns=None, n_modes=1, name="project.json") -> Path:
     """Write ``coefficients.csv`` and a project file into ``folder``; return the project path.
 
-    ``overrides`` is a dict of dotted keys → values (``{"lq.R": 1.0, "notch": None}``).
+    ``overrides`` is a dict of dotted keys → values (``{"lq.R": 1.0, "filters": []}``).  The
+    shorthand ``"notch": {omega_rad_s, zeta_zero, zeta_pole[, track_bending_mode, tracking_ratio]}``
+    (or None) sets ``filters`` to that one notch section named "notch" (or to none).
     """
+    from gcs_core.project.filters import notch_to_section
+
     import pandas as pd
 
     folder = Path(folder)
@@ -74,6 +78,8 @@ def write_project(folder, overrides=None, columns=None, n_modes=1, name="project
     pd.DataFrame(cols).to_csv(folder / "coefficients.csv", index=False, float_format="%.12g")
     data = copy.deepcopy(BASE_PROJECT)
     for key, value in (overrides or {}).items():
+        if key == "notch":
+            key, value = "filters", ([] if value is None or value is _DELETE else [notch_to_section(value)])
         node = data
         parts = key.split(".")
         for p in parts[:-1]:

@@ -242,15 +242,16 @@ def _rows(x, n):
 
 def build_digital_controller(spec: DigitalControllerSpec, KP, KI, KD, integrator_on, notch=None, filters=(),
                              t_s=None, notch_key: str = "key 'notch.omega_rad_s'",
-                             filter_keys=None) -> DigitalController:
+                             filter_keys=None, filter_blocks=None) -> DigitalController:
     """The discrete controller of ``spec`` at n rows.
 
     ``KP``, ``KI``, ``KD``, ``integrator_on``: (n,) or scalars (e.g. a :class:`SampledGains`'
     arrays); KI is forced to 0 where the integrator is off.  ``notch``: None, a
     :class:`ContinuousSection` or (ω [rad/s], ζ_zero, ζ_pole), scalars or (n,), discretised
     with ``spec``'s "notch" method and prewarp; ``filters``: continuous sections after the notch
-    (the "filters" block).  A centre frequency at or above Nyquist raises an InputError naming
-    ``notch_key`` (or ``filter_keys[i]``) and the first offending time of ``t_s``.
+    (the "filters" block, or ``filter_blocks[i]``: "notch" for a notch section of the project's
+    chain).  A centre frequency at or above Nyquist raises an InputError naming ``notch_key``
+    (or ``filter_keys[i]``) and the first offending time of ``t_s``.
     """
     sizes = [np.size(x) for x in (KP, KI, KD, integrator_on)]
     if isinstance(notch, ContinuousSection):
@@ -269,7 +270,8 @@ def build_digital_controller(spec: DigitalControllerSpec, KP, KI, KD, integrator
         sections.append(_expand(spec.discretize(sec, "notch", notch_key, t), n))
     for i, f in enumerate(filters):
         key = filter_keys[i] if filter_keys else f"section '{f.name}'"
-        sections.append(_expand(spec.discretize(f, "filters", key, t), n))
+        block = filter_blocks[i] if filter_blocks else "filters"
+        sections.append(_expand(spec.discretize(f, block, key, t), n))
     return DigitalController(spec.sample_s, spec.integrator, KPr, KIr, KDr, on, tuple(sections),
                              spec.compute_delay_s, t)
 

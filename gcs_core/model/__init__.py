@@ -1,11 +1,11 @@
 """The detailed loop of the paper's Fig. 1, per flight instant (``docs/stability.md`` § the loop as implemented).
 
-* :func:`build_loop_model` gathers every per-instant parameter (plant, bending, notch,
+* :func:`build_loop_model` gathers every per-instant parameter (plant, bending, filter chain,
   gains) and the constant components (actuator, delay, gyro) into a :class:`LoopModel`;
   :func:`shifted_loop_model` is the one rule for time shifts and dispersions (the flight
   software on nominal time and nominal data, the vehicle at t + Δt), and
-  :func:`notch_parameters` the notch the flight software applies (scheduled columns override
-  the project's constants).
+  :func:`filter_chain` the chain of filter sections the flight software applies
+  (:class:`FilterChain`; constants, time tables, mode tracking, scheduled database columns).
 * :func:`rigid_polynomials` gives the rigid plant θ/β (Eq. 1 or Eq. 2) as per-instant
   polynomial coefficients: the single source of those coefficients for every other path.
 * :func:`open_loop_response` evaluates L(jω) with the exact delay e^(−jωτ), vectorised
@@ -16,7 +16,9 @@
 The loop is broken at the actuator input u; the closed loop is u = −y, 1 + L(s) = 0.
 """
 
-from .loop import LoopModel, build_loop_model, loop_model_from_design, notch_parameters, shifted_loop_model
+from .filters import (SECTION_TYPES, FilterChain, TunableParameter, chain_response, filter_chain,
+                      tunable_parameters, with_parameters)
+from .loop import LoopModel, build_loop_model, loop_model_from_design, shifted_loop_model
 from .frequency import open_loop_response, plant_responses
 from .rigid import rigid_polynomials
 from .statespace import (StackedSS, closed_loop_matrix, open_loop_statespace, pade_coefficients,
@@ -27,7 +29,13 @@ __all__ = [
     "build_loop_model",
     "loop_model_from_design",
     "shifted_loop_model",
-    "notch_parameters",
+    "SECTION_TYPES",
+    "FilterChain",
+    "TunableParameter",
+    "chain_response",
+    "filter_chain",
+    "tunable_parameters",
+    "with_parameters",
     "open_loop_response",
     "plant_responses",
     "rigid_polynomials",

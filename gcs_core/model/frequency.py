@@ -12,7 +12,7 @@ import numpy as np
 from .loop import LoopModel
 from .rigid import rigid_polynomials
 
-__all__ = ["plant_responses", "open_loop_response", "second_order", "notch_response", "actuator_response"]
+__all__ = ["plant_responses", "open_loop_response", "second_order", "filter_response", "actuator_response"]
 
 
 def second_order(s, omega, zeta):
@@ -20,14 +20,11 @@ def second_order(s, omega, zeta):
     return omega**2 / (s * s + 2.0 * zeta * omega * s + omega**2)
 
 
-def notch_response(model: LoopModel, s):
-    """Notch N(s) per instant, shape of ``s``; 1 without a notch."""
-    if not model.has_notch:
+def filter_response(model: LoopModel, s):
+    """The filter chain F(s) = Π_k H_k(s) per instant, (n, n_omega); 1 without filters."""
+    if not model.has_filters:
         return np.ones_like(s)
-    w = model.notch_omega[:, None]
-    zz = model.notch_zeta_zero[:, None]
-    zp = model.notch_zeta_pole[:, None]
-    return (s * s + 2.0 * zz * w * s + w * w) / (s * s + 2.0 * zp * w * s + w * w)
+    return model.filters.response(s)
 
 
 def actuator_response(model: LoopModel, s):
@@ -92,7 +89,7 @@ def plant_responses(model: LoopModel, omega) -> tuple[np.ndarray, np.ndarray]:
 def open_loop_response(model: LoopModel, omega) -> np.ndarray:
     """L(jω) of the loop broken at the actuator input (closed loop u = −y), shape (n, n_omega).
 
-    L = N(s)·G_A(s)·e^(−sτ)·[(KP + KI/s)·θ_m/β + KD·G_gyro(s)·ω_raw/β].
+    L = F(s)·G_A(s)·e^(−sτ)·[(KP + KI/s)·θ_m/β + KD·G_gyro(s)·ω_raw/β], F the filter chain.
     ``omega`` [rad/s] is a common grid (n_omega,) or one grid per instant (n_instants, n_omega).
     """
     s = _s_of(omega)
@@ -100,4 +97,4 @@ def open_loop_response(model: LoopModel, omega) -> np.ndarray:
     if model.rate_gyro is not None:
         g_rate = g_rate * second_order(s, model.rate_gyro.omega, model.rate_gyro.zeta)
     ctrl = (model.KP[:, None] + model.KI[:, None] / s) * g_theta + model.KD[:, None] * g_rate
-    return notch_response(model, s) * actuator_response(model, s) * ctrl
+    return filter_response(model, s) * actuator_response(model, s) * ctrl

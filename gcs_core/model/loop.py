@@ -10,19 +10,16 @@ from ..database import CoefficientTable
 from ..errors import InputError
 from ..project import ActuatorSpec, Project, SecondOrderSpec
 from ..units import G0
+from .filters import FilterChain, filter_chain, scheduled_parameters
 
 __all__ = ["LoopModel", "build_loop_model", "loop_model_from_design", "shifted_loop_model", "format_instants",
-           "scheduled_parameters", "notch_parameters", "NOTCH_PARAMETERS", "Z_ALPHA_AERO_ASSUMED"]
+           "scheduled_parameters", "Z_ALPHA_AERO_ASSUMED"]
 
 #: Z_alpha_aero [m/s²] assumed where the database has no such column: no aerodynamic drift
 #: relief, the conservative choice for the wind load q·α_total and the nozzle angle (the
 #: quasi-steady α_total = α_w·(Zα − Zα_aero)/(Zα − Zβ·Mα/Mβ) is largest for Zα_aero = 0;
 #: ``docs/coefficients.md``).
 Z_ALPHA_AERO_ASSUMED = 0.0
-
-#: The notch's parameters, in the order of ``notch_parameters``: each may be scheduled by the
-#: database column ``notch_<name>`` (``docs/stability.md`` § flight software and vehicle).
-NOTCH_PARAMETERS = ("omega", "zeta_zero", "zeta_pole")
 
 #: Rate [rad/s] of the decoupled placeholder that replaces the integrator state where the
 #: integrator is off, so the state order is the same over the whole flight.
@@ -76,9 +73,8 @@ class LoopModel:
     bend_gain: np.ndarray
     bend_slope_gyro: np.ndarray
     bend_slope_att: np.ndarray
-    notch_omega: np.ndarray | None = None
-    notch_zeta_zero: np.ndarray | None = None
-    notch_zeta_pole: np.ndarray | None = None
+    #: the flight software's filter chain after the PI + rate law (``gcs_core.model.filters``), None for none
+    filters: FilterChain | None = None
     actuator: ActuatorSpec | None = None
     rate_gyro: SecondOrderSpec | None = None
     pade_order: int = 2
@@ -101,67 +97,22 @@ class LoopModel:
         return self.actuator.delay if self.actuator is not None else 0.0
 
     @property
-    def has_notch(self) -> bool:
-        return self.notch_omega is not None
+    def has_filters(self) -> bool:
+        return self.filters is not None and self.filters.K > 0
 
     def select(self, idx) -> "LoopModel":
         """The model at a subset of instants (index array or slice)."""
         kw = {}
         for name in ("t_s", "M_alpha", "M_beta", "M_q", "Z_alpha", "Z_alpha_aero", "Z_beta", "U", "KP", "KI", "KD",
                      "integrator_on", "bend_omega", "bend_zeta", "bend_gain", "bend_slope_gyro",
-                     "bend_slope_att", "notch_omega", "notch_zeta_zero", "notch_zeta_pole"):
+                     "bend_slope_att"):
             v = getattr(self, name)
             kw[name] = None if v is None else np.atleast_1d(v[idx])
             if v is not None and v.ndim == 2 and kw[name].ndim == 1:
                 kw[name] = kw[name][None, :]
+        if self.filters is not None:
+            kw["filters"] = self.filters.select(idx)
         return replace(self, **kw)
-
-
-def scheduled_parameters(coefficients: CoefficientTable, block: str, constants: dict) -> dict[str, np.ndarray]:
-    """The parameters of a flight-software block at the instants of ``coefficients``.
-
-    ``constants`` maps each parameter name to its constant value (a float, or an (n,) array
-    when the project schedules it in another way, e.g. a notch tracking a bending mode); the
-    database column ``<block>_<name>``, where the table has it, overrides that constant.  Any
-    subset of a block's columns may be given: the rule is per parameter, the same for every
-    scheduled filter parameter."""
-    n = coefficients.t_s.size
-    out = {}
-    for name, value in constants.items():
-        col = f"{block}_{name}"
-        out[name] = (np.asarray(coefficients[col], float) if col in coefficients
-                     else np.broadcast_to(np.asarray(value, float), (n,)).copy())
-    return out
-
-
-def notch_parameters(project: Project, coefficients: CoefficientTable):
-    """The notch (ω [rad/s], ζ_zero, ζ_pole), arrays (n,), that the flight software applies at
-    the instants of ``coefficients``, or None when the project has no notch.
-
-    Each parameter is the database column ``notch_omega`` / ``notch_zeta_zero`` /
-    ``notch_zeta_pole`` where the table has it (:func:`scheduled_parameters`), else the project's
-    constant; without a ``notch_omega`` column a notch with ``track_bending_mode = N`` sits at
-    ``tracking_ratio``·ω_N of the table.  Pass the **nominal** table at the **nominal** times:
-    the flight software knows neither the dispersions nor the trajectory shift (see
-    :func:`shifted_loop_model`).  An instant where ζ_zero ≥ ζ_pole is an error naming the time.
-    """
-    notch = project.notch
-    if notch is None:
-        return None
-    c = coefficients
-    track = notch.track_bending_mode
-    omega = (notch.tracking_ratio * c[f"bend{track}_omega"] if track and f"bend{track}_omega" in c
-             else notch.omega)
-    p = scheduled_parameters(c, "notch", dict(zip(NOTCH_PARAMETERS, (omega, notch.zeta_zero, notch.zeta_pole))))
-    bad = p["zeta_zero"] >= p["zeta_pole"]
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        cols = [f"notch_{k}" for k in ("zeta_zero", "zeta_pole") if f"notch_{k}" in c]
-        raise InputError(f"the notch needs zeta_zero < zeta_pole, but zeta_zero = {p['zeta_zero'][i]:g} and "
-                         f"zeta_pole = {p['zeta_pole'][i]:g} here (columns {', '.join(cols) or 'none'}; the "
-                         "project's notch gives the others)", source=c.source,
-                         key=" and ".join(f"column '{x}'" for x in cols) or "key 'notch'", time_s=c.t_s[i])
-    return tuple(p[k] for k in NOTCH_PARAMETERS)
 
 
 def build_loop_model(project: Project, coefficients: CoefficientTable, KP, KI, KD, integrator_on,
@@ -171,7 +122,7 @@ def build_loop_model(project: Project, coefficients: CoefficientTable, KP, KI, K
 
     ``coefficients`` (the vehicle: rigid plant and bending modes) and the gains share the
     instants.  ``software`` is the table the flight software reads its scheduled parameters
-    from (the notch, :func:`notch_parameters`) on the same instants; by default
+    from (the filter chain, :func:`gcs_core.model.filters.filter_chain`) on the same instants; by default
     ``coefficients`` itself.  For a trajectory time shift or a dispersion, build the model with
     :func:`shifted_loop_model`, which passes the nominal table here.
     """
@@ -215,14 +166,13 @@ def build_loop_model(project: Project, coefficients: CoefficientTable, KP, KI, K
     sw = c if software is None else software
     if sw.t_s.shape != t.shape or not np.array_equal(sw.t_s, t):
         raise ValueError("build_loop_model: the flight-software table must be on the instants of the vehicle table")
-    nw, nzz, nzp = notch_parameters(project, sw) or (None, None, None)
     return LoopModel(
         t_s=t, plant=plant_used, M_alpha=c["M_alpha"], M_beta=c["M_beta"], M_q=M_q,
         Z_alpha=Z_alpha, Z_beta=Z_beta, U=U, g=G0,
         KP=np.asarray(KP, float), KI=np.where(integrator_on, np.asarray(KI, float), 0.0),
         KD=np.asarray(KD, float), integrator_on=np.asarray(integrator_on, bool),
         bend_omega=bw, bend_zeta=bz, bend_gain=bg, bend_slope_gyro=bsg, bend_slope_att=bsa,
-        notch_omega=nw, notch_zeta_zero=nzz, notch_zeta_pole=nzp,
+        filters=filter_chain(project, sw),
         actuator=project.actuator, rate_gyro=project.rate_gyro, pade_order=an.pade_order,
         warnings=tuple(warnings), Z_alpha_aero=c.get("Z_alpha_aero"),
     )
@@ -236,8 +186,8 @@ def shifted_loop_model(project: Project, database: CoefficientTable, t_s, KP, KI
 
     * **Flight software, on nominal time t**: the gains ``KP``, ``KI``, ``KD`` and
       ``integrator_on`` given at ``t_s`` (the caller's gain schedule, evaluated at t), and the
-      notch (constant, tracking or scheduled columns: :func:`notch_parameters`) from the nominal
-      ``database`` at t.
+      filter chain (constants, time tables, mode tracking, scheduled columns:
+      :func:`gcs_core.model.filters.filter_chain`) from the nominal ``database`` at t.
     * **Vehicle, on t + Δt**: the rigid plant and the bending modes from ``database`` at
       t + Δt (clipped to its time range), then ``vehicle(table)`` when given (dispersions,
       e.g. ``lambda c: c.scaled(M_alpha=1.2)``).
@@ -260,10 +210,10 @@ def loop_model_from_design(design_result, *, time_shift_s: float = 0.0, scale: d
     """The loop model of a :class:`~gcs_core.pipeline.DesignResult` on its schedule grid.
 
     ``time_shift_s`` evaluates the vehicle (plant and bending modes) at t + Δt (clipped to the
-    database range) while the flight software (gains, integrator windows, notch) stays on t:
+    database range) while the flight software (gains, integrator windows, filters) stays on t:
     the paper's shift between the real and the anticipated trajectory
     (:func:`shifted_loop_model`).  ``scale`` multiplies vehicle coefficient columns, e.g.
-    ``{"M_alpha": 1.2, "M_beta": 0.9}``; the notch stays the nominal one.
+    ``{"M_alpha": 1.2, "M_beta": 0.9}``; the filter chain stays the nominal one.
     """
     g = design_result.gains
     vehicle = (lambda c: c.scaled(**scale)) if scale else None

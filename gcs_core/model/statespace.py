@@ -3,9 +3,9 @@
 State order of the open loop (components that are ideal are left out)::
 
     [Padé delay (pade_order), actuator (β, β̇), plant (θ, θ̇[, α]), bending (η₁, η̇₁, …),
-     rate gyro (ω_m, ω̇_m), integrator ξ = ∫(θref − θ_m), notch (2)]
+     rate gyro (ω_m, ω̇_m), integrator ξ = ∫(θref − θ_m), filter sections (order of each, in chain order)]
 
-Input u (actuator command), output y (the negative of the controller + notch output),
+Input u (actuator command), output y (the negative of the controller + filter-chain output),
 closed loop u = −y.  Where the integrator is off, ξ is replaced by a decoupled mode at
 s = −INTEGRATOR_OFF_POLE so that the order is the same for the whole flight.
 """
@@ -248,20 +248,17 @@ def controller_statespace(model: LoopModel) -> StackedSS:
     return StackedSS(A, B, C, D, ("xi",), ("theta_meas", "rate_meas"), ("y_c",))
 
 
-def notch_statespace(model: LoopModel) -> StackedSS:
-    """(s² + 2ζz ω s + ω²)/(s² + 2ζp ω s + ω²) in controllable canonical form."""
-    n = model.n
-    w, zz, zp = model.notch_omega, model.notch_zeta_zero, model.notch_zeta_pole
-    A = np.zeros((n, 2, 2))
-    A[:, 0, 1] = 1.0
-    A[:, 1, 0] = -w**2
-    A[:, 1, 1] = -2.0 * zp * w
-    B = np.zeros((n, 2, 1))
-    B[:, 1, 0] = 1.0
-    C = np.zeros((n, 1, 2))
-    C[:, 0, 1] = 2.0 * (zz - zp) * w
-    D = np.ones((n, 1, 1))
-    return StackedSS(A, B, C, D, ("notch1", "notch2"), ("y_c",), ("y",))
+def filter_statespace(model: LoopModel) -> StackedSS:
+    """The filter chain y_c → y, its sections in series, each in controllable canonical form
+    (states ``<name>1``, ``<name>2`` of a second-order section, ``<name>1`` of a first-order one)."""
+    chain = model.filters
+    sys = None
+    for k, sec in enumerate(chain.continuous_sections()):
+        A, B, C, D = sec.statespace()
+        states = tuple(f"{sec.name}{i + 1}" for i in range(sec.order))
+        part = StackedSS(A, B, C, D, states, ("y_c",) if k == 0 else (f"f{k}",), (f"f{k + 1}",))
+        sys = part if sys is None else series(sys, part)
+    return StackedSS(sys.A, sys.B, sys.C, sys.D, sys.states, ("y_c",), ("y",))
 
 
 def open_loop_statespace(model: LoopModel) -> StackedSS:
@@ -282,8 +279,8 @@ def open_loop_statespace(model: LoopModel) -> StackedSS:
                                       ("theta_meas", "rate_raw"), ("theta_meas", "rate_meas"),
                                       passthrough=1))
     parts.append(controller_statespace(model))
-    if model.has_notch:
-        parts.append(notch_statespace(model))
+    if model.has_filters:
+        parts.append(filter_statespace(model))
     sys = parts[0]
     for p in parts[1:]:
         sys = series(sys, p)

@@ -1,10 +1,11 @@
-"""Project files (JSON, ``schema_version: 1``), documented in ``docs/project-format.md``."""
+"""Project files (JSON, ``schema_version: 2``; older versions are migrated), documented in ``docs/project-format.md``."""
 
 from .model import (
     ActuatorSpec,
     AnalysisSpec,
     ModeDispersionSpec,
-    NotchSpec,
+    SectionSpec,
+    migrate_project_data,
     Project,
     Requirements,
     SecondOrderSpec,
@@ -19,7 +20,8 @@ __all__ = [
     "ActuatorSpec",
     "AnalysisSpec",
     "ModeDispersionSpec",
-    "NotchSpec",
+    "SectionSpec",
+    "migrate_project_data",
     "Project",
     "Requirements",
     "SecondOrderSpec",

@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import InputError
 from ..io_utils import InputFile, atomic_write_text, dump_json, input_file, loads_json_strict, read_input_bytes
 from ..tables import did_you_mean
+from .filters import SectionSpec, notch_to_section, parse_filters
 
 __all__ = [
     "Project",
@@ -27,13 +28,17 @@ __all__ = [
     "validate_project_data",
     "ActuatorSpec",
     "SecondOrderSpec",
-    "NotchSpec",
+    "SectionSpec",
+    "migrate_project_data",
     "AnalysisSpec",
     "ModeDispersionSpec",
     "Requirements",
 ]
 
-SCHEMA_VERSION = 1
+#: The schema_version this reader writes; it reads every older one (:func:`migrate_project_data`).
+SCHEMA_VERSION = 2
+#: Keys of the schema_version 1 ``notch`` object (migrated to a ``filters`` section).
+_V1_NOTCH_KEYS = ("omega_rad_s", "zeta_zero", "zeta_pole", "track_bending_mode", "tracking_ratio")
 
 
 @lru_cache(maxsize=1)
@@ -83,9 +88,75 @@ def _dotted(path) -> str:
     return out
 
 
+def migrate_project_data(data: Any, source: str = "project") -> Any:
+    """The project dict at the current :data:`SCHEMA_VERSION`: ``data`` itself when it is already
+    current (or not a dict: the validation says what is wrong), else a migrated deep copy.
+
+    The rule (``docs/project-format.md`` § schema versions): every older version is read and
+    migrated, a newer one is refused with one line.  1 → 2: the ``notch`` object becomes the
+    one ``notch`` section named ``"notch"`` of ``filters`` (:func:`.filters.notch_to_section`);
+    results are identical.  A schema_version 2 file with ``notch`` is refused."""
+    if not isinstance(data, dict):
+        return data
+    v = data.get("schema_version")
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise InputError(f"schema_version must be an integer (1 to {SCHEMA_VERSION}), got {v!r}", source=source,
+                         key="key 'schema_version'")
+    if v > SCHEMA_VERSION:
+        raise InputError(f"schema_version {v} is newer than this version of GCS Studio reads (1 to "
+                         f"{SCHEMA_VERSION}); update GCS Studio", source=source, key="key 'schema_version'")
+    if v < 1:
+        raise InputError(f"unsupported schema_version {v}; valid versions are 1 to {SCHEMA_VERSION}",
+                         source=source, key="key 'schema_version'")
+    if v == SCHEMA_VERSION:
+        if "notch" in data:
+            raise InputError("`notch` is schema_version 1; use `filters` (a list of sections, "
+                             "docs/project-format.md § filters)", source=source, key="key 'notch'")
+        return data
+    out = copy.deepcopy(data)
+    if "filters" in out:
+        raise InputError("`filters` is schema_version 2; set schema_version to 2 (and drop `notch`)",
+                         source=source, key="key 'filters'")
+    migrated = {}
+    for k, val in out.items():  # `filters` where `notch` was, in the key order of the file
+        if k == "notch":
+            migrated["filters"] = [] if val is None else [notch_to_section(_check_v1_notch(val, source))]
+        else:
+            migrated[k] = val
+    migrated["schema_version"] = SCHEMA_VERSION
+    return migrated
+
+
+def _check_v1_notch(notch, source) -> dict:
+    """The schema_version 1 ``notch`` object, checked with its own keys in the messages."""
+    if not isinstance(notch, dict):
+        raise InputError(f"must be an object or null, got {json.dumps(notch)[:60]}", source=source,
+                         key="key 'notch'")
+    for k in notch:
+        if k not in _V1_NOTCH_KEYS:
+            raise InputError(f"unknown key{did_you_mean(k, _V1_NOTCH_KEYS)}; valid keys here are "
+                             f"{', '.join(_V1_NOTCH_KEYS)}", source=source, key=f"key 'notch.{k}'")
+    for k in _V1_NOTCH_KEYS:
+        if k not in notch:
+            if k in ("track_bending_mode", "tracking_ratio"):
+                continue
+            raise InputError(f"needs '{k}'", source=source, key="key 'notch'")
+        v = notch[k]
+        if k == "track_bending_mode":
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InputError(f"must be a bending mode index ≥ 1, got {v!r}", source=source,
+                                 key="key 'notch.track_bending_mode'")
+        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+            raise InputError(f"must be a number > 0, got {v!r}", source=source, key=f"key 'notch.{k}'")
+    if not notch["zeta_zero"] < notch["zeta_pole"]:
+        raise InputError("a notch needs zeta_zero < zeta_pole", source=source, key="key 'notch.zeta_zero'")
+    return notch
+
+
 def validate_project_data(data: Any, source: str = "project") -> None:
     """Check a project dict against the JSON Schema and the rules the schema cannot say.
 
+    An older schema_version is checked in its migrated form (:func:`migrate_project_data`).
     Raises :class:`InputError` with the file, the dotted key and what is wrong, including a
     "did you mean" hint for unknown keys.
     """
@@ -94,13 +165,11 @@ def validate_project_data(data: Any, source: str = "project") -> None:
     if not isinstance(data, dict):
         raise InputError("a project file must hold a JSON object", source=source)
     _check_finite(data, [], source)
-    if data.get("schema_version") != SCHEMA_VERSION:
-        raise InputError(f"unsupported schema_version {data.get('schema_version')!r}; this version of "
-                         f"GCS Studio reads schema_version {SCHEMA_VERSION}", source=source,
-                         key="key 'schema_version'")
+    data = migrate_project_data(data, source)
     # Unknown keys first, with a hint: walk the document along the schema.
     _check_unknown_keys(data, [], source)
     _check_controller(data, source)
+    parse_filters(data.get("filters"), source)
     validator = jsonschema.Draft202012Validator(_schema())
     errors = sorted(validator.iter_errors(data), key=lambda e: (len(e.absolute_path), str(e.absolute_path)))
     if errors:
@@ -130,7 +199,14 @@ def _check_finite(node, path, source):
             _check_finite(v, path + [i], source)
 
 
+#: Top-level keys whose values have their own checker, run before the schema (one-line messages
+#: per key): ``filters`` (:func:`.filters.parse_filters`).
+_OWN_CHECKER = ("filters",)
+
+
 def _check_unknown_keys(node, path, source):
+    if len(path) == 1 and path[0] in _OWN_CHECKER:
+        return
     if isinstance(node, dict):
         sub = _subschema(path)
         if sub is not None and sub.get("additionalProperties") is False and "properties" in sub:
@@ -198,9 +274,6 @@ def _semantic_checks(data, source):
         raise InputError("must be [t_min, t_max] with t_min < t_max", source=source,
                          key="key 'requirements.rise_time_s'")
     _check_mode_dispersions((data.get("analysis") or {}).get("mode_dispersions", ()), source)
-    notch = data.get("notch")
-    if notch and notch["zeta_zero"] >= notch["zeta_pole"]:
-        raise InputError("a notch needs zeta_zero < zeta_pole", source=source, key="key 'notch.zeta_zero'")
     names = set()
     for i, sc in enumerate(data.get("scenarios", [])):
         k = f"scenarios[{i}]"
@@ -283,22 +356,6 @@ class ActuatorSpec:
     max_rate: float = np.inf
     backlash: float = 0.0
     dead_zone: float = 0.0
-
-
-@dataclass(frozen=True)
-class NotchSpec:
-    """Notch (s² + 2ζz·ω·s + ω²)/(s² + 2ζp·ω·s + ω²): ``omega`` [rad/s], ``zeta_zero``, ``zeta_pole``.
-
-    With ``track_bending_mode = N`` the notch frequency follows ``tracking_ratio``·ω_N(t) of
-    bending mode N in the database (``omega`` is then used only where the database has no
-    such mode); ``notch_*`` database columns, when present, override both.
-    """
-
-    omega: float
-    zeta_zero: float
-    zeta_pole: float
-    track_bending_mode: int | None = None
-    tracking_ratio: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -467,12 +524,10 @@ class Project:
         return None if g is None else SecondOrderSpec(float(g["omega_rad_s"]), float(g["zeta"]))
 
     @property
-    def notch(self) -> NotchSpec | None:
-        n = self.data.get("notch")
-        if n is None:
-            return None
-        return NotchSpec(float(n["omega_rad_s"]), float(n["zeta_zero"]), float(n["zeta_pole"]),
-                         n.get("track_bending_mode"), float(n.get("tracking_ratio", 1.0)))
+    def filters(self) -> tuple[SectionSpec, ...]:
+        """The flight software's filter sections, in the order they run (``filters`` key, checked);
+        the chain at the flight instants is :func:`gcs_core.model.filters.filter_chain`."""
+        return parse_filters(self.data.get("filters"), self.source)
 
     @property
     def analysis(self) -> AnalysisSpec:
@@ -513,9 +568,11 @@ class Project:
 
 def parse_project(data: dict, path: Path | None = None, base_dir: Path | None = None,
                   strict_paths: bool = False) -> Project:
-    """Validate a project dict and wrap it in a :class:`Project`."""
+    """Validate a project dict and wrap it in a :class:`Project` (an older schema_version is
+    migrated: :func:`migrate_project_data`; ``data`` is then a migrated copy)."""
     source = Path(path).name if path else "project"
     validate_project_data(data, source=source)
+    data = migrate_project_data(data, source)
     base = Path(base_dir) if base_dir is not None else (Path(path).resolve().parent if path else Path.cwd())
     return Project(data=data, path=Path(path) if path else None, base_dir=base, strict_paths=strict_paths)
 

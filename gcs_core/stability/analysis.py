@@ -363,7 +363,7 @@ def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = No
     """GCS step 3 on a :class:`~gcs_core.pipeline.DesignResult`, at every schedule instant.
 
     ``time_shift_s`` [s] runs the vehicle Δt ahead of the flight software (gains, integrator
-    windows, notch), ``scale`` multiplies vehicle columns (``{"M_alpha": 1.1, "M_beta": 0.9}``),
+    windows, filter chain), ``scale`` multiplies vehicle columns (``{"M_alpha": 1.1, "M_beta": 0.9}``),
     see ``loop_model_from_design``.
     ``limit_cycle_instants``: indices of the instants where limit cycles are predicted
     (default: every instant).  The frequency range is ``analysis.frequency_range_rad_s`` when

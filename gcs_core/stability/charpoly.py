@@ -7,10 +7,10 @@ of the closed loop u = −k·y is, without any cancellation,
     χ(s) = den(s)·Dp(s) + k·num(s)·Np(s),      L₀(s) = num/den,   e^(−sτ) ≈ Np/Dp (Padé),
 
 with L₀ the delay-free part of L, den the product of every block's denominator (s of the
-integrator, the rigid plant Dr, each bending mode Dᵢ, the gyro, the actuator, the notch) and num
+integrator, the rigid plant Dr, each bending mode Dᵢ, the gyro, the actuator, each filter section) and num
 the matching numerator (Nr/Dr from ``gcs_core.model.rigid_polynomials``):
 
-    num = (c_PI + c_D)·Nr·ΠDᵢ + Dr·Σᵢ kᵢ(σ'ᵢ·c_PI + σᵢ·c_D)·Π_{l≠i}D_l,   × ω_a² × notch numerator,
+    num = (c_PI + c_D)·Nr·ΠDᵢ + Dr·Σᵢ kᵢ(σ'ᵢ·c_PI + σᵢ·c_D)·Π_{l≠i}D_l,   × ω_a² × Π_k section numerator,
     c_PI = (KI + KP·s)·D_g,   c_D = KD·ω_g²·s²   (D_g = 1, ω_g² = 1 without gyro).
 
 χ has the degree of the state-space model (``open_loop_statespace``) and the same roots: the
@@ -34,7 +34,7 @@ from ..model.loop import INTEGRATOR_OFF_POLE
 from . import polyroots
 from .poles import closed_loop_poles, hidden_mask
 
-__all__ = ["loop_polynomials", "closed_loop_polynomial", "closed_loop_poles_poly"]
+__all__ = ["loop_polynomials", "section_polynomials", "closed_loop_polynomial", "closed_loop_poles_poly"]
 
 #: Aberth iterations per instant before the instant falls back to the eigenvalue solver.
 MAX_ITER = 60
@@ -99,11 +99,22 @@ def loop_polynomials(model: LoopModel) -> tuple[np.ndarray, np.ndarray]:
     if a is not None:
         num = num * a.omega**2
         den = _pmul(den, np.array([a.omega**2, 2.0 * a.zeta * a.omega, 1.0]))
-    if m.has_notch:
-        w = np.asarray(m.notch_omega, float)
-        num = _pmul(num, _quad(w * w, 2.0 * m.notch_zeta_zero * w, n))
-        den = _pmul(den, _quad(w * w, 2.0 * m.notch_zeta_pole * w, n))
+    if m.has_filters:
+        for b, a in section_polynomials(m.filters):
+            num, den = _pmul(num, b), _pmul(den, a)
     return num, den
+
+
+def section_polynomials(chain) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(num, den) of each section of a :class:`~gcs_core.model.filters.FilterChain`: ascending
+    coefficients (n, order + 1), both divided by the leading denominator coefficient (den monic)."""
+    out = []
+    for k in range(chain.K):
+        d = chain.order(k)
+        b, a = chain.num[:, k, ::-1][:, :d + 1], chain.den[:, k, ::-1][:, :d + 1]
+        lead = a[:, -1:]
+        out.append((np.ascontiguousarray(b / lead), np.ascontiguousarray(a / lead)))
+    return out
 
 
 def closed_loop_polynomial(model: LoopModel, k=1.0) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The sampled loop of every instant: L(z) = C(z)·N(z)·Z{ZOH·G_A·G_P·G_gyro·AA·e^(−sτ)}
+"""The sampled loop of every instant: L(z) = C(z)·F(z)·Z{ZOH·G_A·G_P·G_gyro·AA·e^(−sτ)}
 (``docs/stability.md`` § sampled-data analysis, ``docs/digital-controller.md``).
 
 :func:`discrete_loop` builds, for the n instants of a :class:`~gcs_core.model.LoopModel` and a
@@ -9,7 +9,8 @@
 * its exact sampled model with the delay τ = compute_delay_s + actuator delay, fractional part
   included (:func:`gcs_core.digital.discretize_plant_zoh`, modified z-transform);
 * the discrete controller (:func:`gcs_core.digital.build_digital_controller`: integrator form,
-  notch discretised per ``controller.discretization``), in its loop form y = −β_c.
+  each filter section discretised per ``controller.discretization``: its "notch" block for a
+  notch, "filters" otherwise), in its loop form y = −β_c.
 
 Evaluation at z = e^{jωT} for any list of (instant, ω) points (:meth:`DiscreteLoop.L`): the
 plant from the Hessenberg form of Φ = e^{AT} (one O(n_x²) solve per point, numba kernel
@@ -29,6 +30,7 @@ from ..digital import (DigitalController, DigitalControllerSpec, DiscreteStacked
                        anti_alias_statespace, augmented_zoh_statespace, build_digital_controller, dseries,
                        zoh_delay_parts)
 from ..model import LoopModel, StackedSS
+from ..project.filters import CENTRE_PARAMETER
 from ..model.statespace import _second_order_ss, _select_io, plant_statespace, series
 from . import discrete_kernels
 
@@ -129,7 +131,7 @@ class DiscreteLoop:
     def controller_response(self, idx, omega) -> tuple[np.ndarray, np.ndarray]:
         """(y/θ_m, y/ω_m) of the discrete controller at z = e^{jω_m T} of instant ``idx[m]``:
         (KP + KI·I(z))·S(z) and KD·S(z), I(z) = T·(c·z + 1 − c)/(z − 1) the integrator form,
-        S the product of the discrete sections (notch, filters)."""
+        S the product of the discrete filter sections."""
         idx = np.asarray(idx, np.int64).ravel()
         w = np.asarray(omega, float).ravel()
         ctl = self.controller
@@ -176,15 +178,19 @@ class DiscreteLoop:
 
 def discrete_loop(model: LoopModel, spec: DigitalControllerSpec) -> DiscreteLoop:
     """The sampled loop of ``model`` with the digital controller ``spec`` (see the module
-    docstring).  The notch (constant, tracking or scheduled, as in ``model``) is discretised by
-    ``spec``'s "notch" method; a notch frequency at or above Nyquist raises an InputError naming
-    ``notch.omega_rad_s`` and the first such instant."""
+    docstring).  Each section of the filter chain (constants, time tables, tracking or scheduled,
+    as in ``model``) is discretised by ``spec``'s "notch" method for a notch, its "filters" method
+    otherwise; a centre frequency at or above Nyquist raises an InputError naming
+    ``filters[i].<its frequency>`` and the first such instant."""
     plant = sampler_plant(model, spec)
     delay = float(spec.compute_delay_s + model.delay)
     parts = zoh_delay_parts(plant.A, plant.B, spec.sample_s, delay)
-    notch = ((model.notch_omega, model.notch_zeta_zero, model.notch_zeta_pole) if model.has_notch else None)
-    ctl = build_digital_controller(spec, model.KP, model.KI, model.KD, model.integrator_on, notch=notch,
-                                   t_s=model.t_s)
+    chain = model.filters if model.has_filters else None
+    sections = chain.continuous_sections() if chain is not None else ()
+    keys = [f"key '{chain.keys[k]}.{CENTRE_PARAMETER[typ]}'" for k, typ in enumerate(chain.types)] if chain else None
+    blocks = [("notch" if typ == "notch" else "filters") for typ in chain.types] if chain else None
+    ctl = build_digital_controller(spec, model.KP, model.KI, model.KD, model.integrator_on, filters=sections,
+                                   t_s=model.t_s, filter_keys=keys, filter_blocks=blocks)
     H, Q = hessenberg(parts.Phi)
     Qt = np.swapaxes(Q, 1, 2)
     c = np.ascontiguousarray(plant.C @ Q)

@@ -29,9 +29,9 @@ from .. import threads
 from ..model import LoopModel, rigid_polynomials
 from . import loop_kernels
 from .loop_kernels import (CF_ACT_2ZW, CF_ACT_W2, CF_GYRO_2ZW, CF_GYRO_W2, CI_DEN0, CI_DEN1, CI_DEN2, CI_DETAILED,
-                           CI_HAS_ACTUATOR, CI_HAS_GYRO, CI_HAS_NOTCH, CI_KD, CI_KI, CI_KP, CI_MODE0, CI_N_MODES,
-                           CI_NOTCH_2ZW_POLE, CI_NOTCH_2ZW_ZERO, CI_NOTCH_W2, CI_NUM0, CI_NUM1, MODE_2ZW, MODE_GAIN,
-                           MODE_SLOPE_ATT, MODE_SLOPE_GYRO, MODE_W2, N_CF, N_CI, N_MODE_COLS)
+                           CI_HAS_ACTUATOR, CI_HAS_GYRO, CI_KD, CI_KI, CI_KP, CI_MODE0, CI_N_MODES, CI_N_SECTIONS,
+                           CI_NUM0, CI_NUM1, CI_SEC0, MODE_2ZW, MODE_GAIN, MODE_SLOPE_ATT, MODE_SLOPE_GYRO, MODE_W2,
+                           N_CF, N_CI, N_MODE_COLS, N_SEC_COLS)
 
 __all__ = ["LoopEvaluator", "CHUNK"]
 
@@ -39,6 +39,8 @@ __all__ = ["LoopEvaluator", "CHUNK"]
 CHUNK = 12_000
 #: table column name of each bending-mode column (mode j: name + str(j)), by loop_kernels.MODE_* offset
 _MODE_COL = {MODE_W2: "bw2", MODE_2ZW: "bd", MODE_GAIN: "bk", MODE_SLOPE_ATT: "ba", MODE_SLOPE_GYRO: "bg"}
+#: table column names of filter section k (name + str(k)), in the loop_kernels.SEC_* order
+_SEC_COLS = ("sb2", "sb1", "sb0", "sa2", "sa1", "sa0")
 
 
 def _cplx(re, im):
@@ -76,11 +78,11 @@ class LoopEvaluator:
                     MODE_SLOPE_ATT: m.bend_slope_att[:, j], MODE_SLOPE_GYRO: m.bend_slope_gyro[:, j]}
             for k in range(N_MODE_COLS):
                 cols[f"{_MODE_COL[k]}{j}"] = mode[k]
-        if m.has_notch:
-            w = m.notch_omega
-            cols["nw2"] = w * w
-            cols["nz"] = 2.0 * m.notch_zeta_zero * w
-            cols["np"] = 2.0 * m.notch_zeta_pole * w
+        K = m.filters.K if m.has_filters else 0
+        self.n_sections = K
+        for k in range(K):  # N_SEC_COLS columns per section: [b2, b1, b0], [a2, a1, a0]
+            for j, x in enumerate(np.concatenate([m.filters.num[:, k], m.filters.den[:, k]], axis=1).T):
+                cols[f"{_SEC_COLS[j]}{k}"] = x
         self.names = tuple(cols)
         self.table = np.ascontiguousarray(np.column_stack([np.broadcast_to(np.asarray(v, float), (n,))
                                                            for v in cols.values()]))
@@ -93,10 +95,11 @@ class LoopEvaluator:
         self._full = {k: self.table[:, i:i + 1] for k, i in self._col.items()}
         ci = [-1] * N_CI
         ci[CI_DETAILED], ci[CI_HAS_GYRO] = int(self.detailed), int(self.gyro is not None)
-        ci[CI_HAS_ACTUATOR], ci[CI_HAS_NOTCH], ci[CI_N_MODES] = int(self.actuator is not None), int(m.has_notch), N
+        ci[CI_HAS_ACTUATOR], ci[CI_N_SECTIONS], ci[CI_N_MODES] = int(self.actuator is not None), K, N
+        assert N_SEC_COLS == len(_SEC_COLS)
         for i, name in ((CI_NUM0, "num0"), (CI_NUM1, "num1"), (CI_DEN0, "den0"), (CI_DEN1, "den1"),
                         (CI_DEN2, "den2"), (CI_KP, "KP"), (CI_KI, "KI"), (CI_KD, "KD"), (CI_MODE0, "bw20"),
-                        (CI_NOTCH_W2, "nw2"), (CI_NOTCH_2ZW_ZERO, "nz"), (CI_NOTCH_2ZW_POLE, "np")):
+                        (CI_SEC0, "sb20")):
             ci[i] = self._col.get(name, -1)
         #: the kernels' flags and column indices (``loop_kernels.CI_*``)
         self.ci = tuple(ci)
@@ -215,10 +218,9 @@ class LoopEvaluator:
             a2, ad = self.actuator
             num = num * a2
             den = den * _cplx(a2 - w2, ad * w)
-        if "nw2" in c:
-            re = c["nw2"] - w2
-            num = num * _cplx(re, c["nz"] * w)
-            den = den * _cplx(re, c["np"] * w)
+        for k in range(self.n_sections):  # (b0 − b2·ω²) + j·b1·ω over (a0 − a2·ω²) + j·a1·ω
+            num = num * _cplx(c[f"sb0{k}"] - c[f"sb2{k}"] * w2, c[f"sb1{k}"] * w)
+            den = den * _cplx(c[f"sa0{k}"] - c[f"sa2{k}"] * w2, c[f"sa1{k}"] * w)
         return num / den
 
     def delay_factor(self, w) -> np.ndarray:

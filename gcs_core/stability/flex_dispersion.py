@@ -17,7 +17,7 @@ Its samples (:func:`box_samples`) are, in the unit cube u ∈ [0, 1]³ of the di
 
 23 points, fewer when an axis is not dispersed (duplicates are dropped).  Mode i's box is sampled
 with the other modes nominal.  Every sample is a copy of the vehicle with mode i dispersed; the
-flight software (gains, notch, including a notch that tracks the mode: it follows the nominal
+flight software (gains, filter chain, including a notch that tracks the mode: it follows the nominal
 scheduled ωᵢ) stays nominal, the rule of ``model.shifted_loop_model``.  The samples are stacked as
 extra instants of one :class:`~gcs_core.model.LoopModel` and analysed by
 :func:`~gcs_core.stability.analyze_model` in a few batches (the same grid, flex figures, poles and

@@ -3,12 +3,14 @@
 Each instant gets
 
 1. a base logarithmic grid from ``w_lo`` (well below the slowest plant/controller
-   feature) to ``w_hi`` (ten times the fastest actuator/gyro/bending/notch/delay feature),
+   feature) to ``w_hi`` (ten times the fastest actuator/gyro/bending/filter/delay feature),
    ``per_decade`` points a decade;
-2. a dense cluster around every bending frequency ωᵢ(t) and the notch frequency, spaced
-   like ζ·sinh(u): about 0.3·ζ·ω apart at the centre, reaching ±30 % of ω, so that a mode
-   with ζ down to 0.002 has ~7 points inside its half-power band (a notch that sits on a mode
-   whose cluster is at least as dense, as a tracking notch does, shares that cluster);
+2. a dense cluster around every bending frequency ωᵢ(t) and the centre frequency of every
+   lightly damped filter section (smallest ζ of its zeros and poles below
+   :data:`LIGHT_SECTION_ZETA`: a notch, a resonant low-pass or biquad), spaced like ζ·sinh(u):
+   about 0.3·ζ·ω apart at the centre, reaching ±30 % of ω, so that a mode with ζ down to 0.002
+   has ~7 points inside its half-power band (a section that sits on a mode whose cluster is at
+   least as dense, as a tracking notch does, shares that cluster);
 3. adaptive passes: wherever the phase of L moves by more than ``max_dphase_deg`` or the
    gain by more than ``max_ddb`` between two neighbours (and the gain is above −80 dB), the
    geometric midpoint is inserted.  Rows are padded with copies of ``w_hi`` (zero-length
@@ -31,8 +33,10 @@ from .fastloop import LoopEvaluator
 
 __all__ = ["FrequencyGrid", "base_grid", "adaptive_grid", "feature_band", "unwrap_phase_deg", "wrap_rad"]
 
-#: Half-width of the dense cluster around each bending mode and notch, relative to ω.
+#: Half-width of the dense cluster around each bending mode and filter section, relative to ω.
 CLUSTER_SPAN = 0.3
+#: A filter section whose smallest damping (zeros and poles) is below this gets its own cluster.
+LIGHT_SECTION_ZETA = 0.5
 #: Room for new (bisection) points per base point in a row of the fused grid kernel; a row
 #: that needs more is computed again with four times the room.
 ROW_ROOM = 1.0
@@ -87,8 +91,8 @@ def feature_band(model: LoopModel) -> tuple[np.ndarray, np.ndarray]:
         fast.append(np.full(n, model.rate_gyro.omega))
     if model.n_modes:
         fast.append(np.max(model.bend_omega, axis=1))
-    if model.has_notch:
-        fast.append(model.notch_omega)
+    if model.has_filters:
+        fast.append(np.max(model.filters.centre_rad_s(), axis=1))
     hi = np.max(np.vstack(fast), axis=0)
     w_hi = 10.0 * hi
     return w_lo, w_hi
@@ -101,20 +105,21 @@ def _cluster_offsets(zeta, m):
     return z * np.sinh(u * np.arcsinh(CLUSTER_SPAN / z))
 
 
-def _notch_on_a_mode(model: LoopModel, zeta_notch) -> bool:
-    """True when, at every instant, the notch sits on a bending mode (within a tenth of that
-    mode's cluster spacing at the centre) whose cluster is at least as dense there (mode ζ ≤ the
-    notch's smaller ζ): the notch then needs no cluster of its own (a tracking notch)."""
+def _on_a_mode(model: LoopModel, omega, zeta) -> bool:
+    """True when, at every instant, the section centre ``omega`` (n,) sits on a bending mode
+    (within a tenth of that mode's cluster spacing at the centre) whose cluster is at least as
+    dense there (mode ζ ≤ the section's ``zeta`` (n,)): the section then needs no cluster of its
+    own (a tracking notch)."""
     if not model.n_modes:
         return False
     wb, zb = model.bend_omega, np.maximum(model.bend_zeta, 1e-4)
-    near = np.abs(model.notch_omega[:, None] / wb - 1.0) <= 0.1 * zb
-    return bool(np.all(np.any(near & (zb <= np.asarray(zeta_notch)[:, None]), axis=1)))
+    near = np.abs(omega[:, None] / wb - 1.0) <= 0.1 * zb
+    return bool(np.all(np.any(near & (zb <= np.asarray(zeta)[:, None]), axis=1)))
 
 
 def base_grid(model: LoopModel, per_decade: int = 30, cluster_points: int = 41,
               frequency_range: tuple[float, float] | None = None) -> np.ndarray:
-    """The non-adaptive grid (n, n_w) [rad/s]: log base grid plus the mode/notch clusters."""
+    """The non-adaptive grid (n, n_w) [rad/s]: log base grid plus the mode and filter clusters."""
     n = model.n
     if frequency_range is not None:
         w_lo = np.full(n, float(frequency_range[0]))
@@ -128,10 +133,12 @@ def base_grid(model: LoopModel, per_decade: int = 30, cluster_points: int = 41,
     if model.n_modes:
         off = _cluster_offsets(model.bend_zeta, cluster_points)  # (n, N, m)
         rows.append((model.bend_omega[:, :, None] * (1.0 + off)).reshape(n, -1))
-    if model.has_notch:
-        z = np.minimum(model.notch_zeta_zero, model.notch_zeta_pole)
-        if not _notch_on_a_mode(model, z):
-            rows.append(model.notch_omega[:, None] * (1.0 + _cluster_offsets(z, cluster_points)))
+    if model.has_filters:
+        centre, zeta = model.filters.centre_rad_s(), np.abs(model.filters.min_zeta())
+        for k in range(model.filters.K):
+            z = zeta[:, k]
+            if np.any(z < LIGHT_SECTION_ZETA) and not _on_a_mode(model, centre[:, k], z):
+                rows.append(centre[:, k:k + 1] * (1.0 + _cluster_offsets(z, cluster_points)))
     w = np.concatenate(rows, axis=1)
     w = np.clip(w, w_lo[:, None], w_hi[:, None])
     return np.sort(w, axis=1)

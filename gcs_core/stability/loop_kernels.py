@@ -18,7 +18,9 @@ two tuples that say where things are (tuples, not arrays: no per-call reference 
   constants below.  The rigid plant's columns ``CI_NUM0`` … ``CI_DEN2`` hold the ascending
   coefficients of ``gcs_core.model.rigid_polynomials`` (−1 where the simplified plant has none);
   bending mode j uses the :data:`N_MODE_COLS` columns from ``ci[CI_MODE0] + N_MODE_COLS·j``, in
-  the order of the ``MODE_*`` offsets;
+  the order of the ``MODE_*`` offsets, and filter section k (of ``ci[CI_N_SECTIONS]``) the
+  :data:`N_SEC_COLS` columns from ``ci[CI_SEC0] + N_SEC_COLS·k`` (``SEC_*``: its [b2, b1, b0] and
+  [a2, a1, a0]);
 * ``cf`` (floats, length :data:`N_CF`): the constant components named by the ``CF_*`` constants.
 """
 
@@ -34,10 +36,12 @@ JIT_OPTIONS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 _JIT = JIT_OPTIONS
 
 # ci: flags, then table columns
-(CI_DETAILED, CI_HAS_GYRO, CI_HAS_ACTUATOR, CI_HAS_NOTCH, CI_N_MODES, CI_NUM0, CI_NUM1, CI_DEN0, CI_DEN1,
- CI_DEN2, CI_KP, CI_KI, CI_KD, CI_MODE0, CI_NOTCH_W2, CI_NOTCH_2ZW_ZERO, CI_NOTCH_2ZW_POLE, N_CI) = range(18)
+(CI_DETAILED, CI_HAS_GYRO, CI_HAS_ACTUATOR, CI_N_SECTIONS, CI_N_MODES, CI_NUM0, CI_NUM1, CI_DEN0, CI_DEN1,
+ CI_DEN2, CI_KP, CI_KI, CI_KD, CI_MODE0, CI_SEC0, N_CI) = range(16)
 # columns of bending mode j, from ci[CI_MODE0] + N_MODE_COLS·j: ω², 2ζω, gain, σ' (attitude), σ (gyro)
 MODE_W2, MODE_2ZW, MODE_GAIN, MODE_SLOPE_ATT, MODE_SLOPE_GYRO, N_MODE_COLS = range(6)
+# columns of filter section k, from ci[CI_SEC0] + N_SEC_COLS·k: num [b2, b1, b0], den [a2, a1, a0]
+SEC_B2, SEC_B1, SEC_B0, SEC_A2, SEC_A1, SEC_A0, N_SEC_COLS = range(7)
 # cf: rate gyro ω_g², 2ζ_gω_g; actuator ω_a², 2ζ_aω_a [rad²/s², rad/s]
 CF_GYRO_W2, CF_GYRO_2ZW, CF_ACT_W2, CF_ACT_2ZW, N_CF = range(5)
 
@@ -111,10 +115,10 @@ def _rational_at(t, ci, cf, w):
         a2, ad = cf[CF_ACT_W2], cf[CF_ACT_2ZW]
         num = num * a2
         den = den * complex(a2 - w2, ad * w)
-    if ci[CI_HAS_NOTCH] != 0:
-        re = t[ci[CI_NOTCH_W2]] - w2
-        num = num * complex(re, t[ci[CI_NOTCH_2ZW_ZERO]] * w)
-        den = den * complex(re, t[ci[CI_NOTCH_2ZW_POLE]] * w)
+    for k in range(ci[CI_N_SECTIONS]):  # (b0 − b2·ω²) + j·b1·ω over (a0 − a2·ω²) + j·a1·ω
+        c = ci[CI_SEC0] + N_SEC_COLS * k
+        num = num * complex(t[c + SEC_B0] - t[c + SEC_B2] * w2, t[c + SEC_B1] * w)
+        den = den * complex(t[c + SEC_A0] - t[c + SEC_A2] * w2, t[c + SEC_A1] * w)
     return num / den
 
 

@@ -130,7 +130,7 @@ def _cubic_rhp(d0, d1, d2):
 
 def open_loop_rhp(model: LoopModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(P (n,) int, axis (n, m) [rad/s], slow (n,) [rad/s]) of the open-loop poles of L₀, factor by
-    factor (rigid plant, bending modes, gyro, actuator, notch; the exact delay has none): P the
+    factor (rigid plant, bending modes, gyro, actuator, every filter section's den; the exact delay has none): P the
     poles in Re > 0, axis the positive frequencies of the poles on the imaginary axis other than
     s = 0 (NaN elsewhere), slow a lower bound of the smallest non-zero pole modulus.  The poles
     at s = 0 (the integrator, the rigid plant with Mα = 0) are the indentation's."""
@@ -147,9 +147,15 @@ def open_loop_rhp(model: LoopModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     for spec in (model.rate_gyro, model.actuator):
         if spec is not None:
             quads.append((np.full(n, spec.omega**2), np.full(n, 2.0 * spec.zeta * spec.omega)))
-    if model.has_notch:
-        w = np.asarray(model.notch_omega, float)
-        quads.append((w * w, 2.0 * model.notch_zeta_pole * w))
+    chain = model.filters if model.has_filters else None
+    for k in range(chain.K if chain is not None else 0):
+        a2, a1, a0 = chain.den[:, k, 0], chain.den[:, k, 1], chain.den[:, k, 2]
+        if chain.order(k) == 2:  # s² + (a1/a2)·s + a0/a2
+            quads.append((a0 / a2, a1 / a2))
+        else:  # the real pole −a0/a1 (not at s = 0: a section's den is Hurwitz)
+            r = -a0 / a1
+            P = P + (r > 0.0)
+            slow = np.fmin(slow, np.where(r != 0.0, np.abs(r), np.inf))
     if quads:
         c = np.column_stack([q[0] for q in quads])
         b = np.column_stack([q[1] for q in quads])

@@ -1,7 +1,7 @@
 """Robustness cases: trajectory time shifts and coefficient dispersions (paper § 4.2).
 
 A *time shift* Δt evaluates the vehicle (rigid plant and bending modes) at t + Δt while the
-flight software (gains, integrator windows, notch) stays on t (the shift between the real and the
+flight software (gains, integrator windows, filter chain) stays on t (the shift between the real and the
 anticipated trajectory; ``model.shifted_loop_model``); a *dispersion* scales M_α and M_β of the
 vehicle by the given factors.  The cases come from ``analysis.time_shifts_s`` and
 ``analysis.dispersions`` ([{"name", "M_alpha", "M_beta"}]).

@@ -4,18 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs_core.model import LoopModel
+from gcs_core.model import FilterChain, LoopModel
+from gcs_core.model.filters import section_coefficients
 from gcs_core.project import ActuatorSpec, SecondOrderSpec
 from gcs_core.units import G0
 
 
 def make_model(Ma, Mb, KP, KI, KD, *, integrator_on=None, plant="simplified", Mq=0.0, Za=0.0, Zb=0.0,
-               U=np.inf, actuator=None, gyro=None, modes=(), notch=None, pade_order=4, t_s=None):
+               U=np.inf, actuator=None, gyro=None, modes=(), notch=None, filters=(), pade_order=4, t_s=None):
     """A LoopModel of n instants (n from the longest array argument).
 
     ``actuator`` = (omega, zeta, delay[, max_deflection, backlash, dead_zone]) [rad/s, -, s, rad…],
     ``gyro`` = (omega, zeta), ``modes`` = [(omega, zeta, gain, slope_gyro, slope_att), …],
-    ``notch`` = (omega, zeta_zero, zeta_pole).
+    ``notch`` = (omega, zeta_zero, zeta_pole): a chain of one notch section named "notch";
+    ``filters`` = [(type, params), …] (:func:`make_chain`), after the notch.
     """
     arrs = [np.atleast_1d(np.asarray(x, float)) for x in (Ma, Mb, KP, KI, KD, Mq, Za, Zb, U)]
     n = max(a.size for a in arrs)
@@ -31,15 +33,38 @@ def make_model(Ma, Mb, KP, KI, KD, *, integrator_on=None, plant="simplified", Mq
         a = list(actuator) + [np.deg2rad(3.0), 0.0, 0.0][len(actuator) - 3:]
         act = ActuatorSpec(omega=a[0], zeta=a[1], delay=a[2], max_deflection=a[3], backlash=a[4],
                            dead_zone=a[5])
-    nw = nzz = nzp = None
+    sections = list(filters)
     if notch is not None:
-        nw, nzz, nzp = (np.full(n, float(v)) for v in notch)
+        sections.insert(0, ("notch", dict(zip(("omega_rad_s", "zeta_zero", "zeta_pole"), notch))))
+    t = np.arange(n, dtype=float) if t_s is None else np.asarray(t_s, float)
+    chain = make_chain(t, sections, names=(["notch"] if notch is not None else [])) if sections else None
     return LoopModel(
-        t_s=np.arange(n, dtype=float) if t_s is None else np.asarray(t_s, float), plant=plant,
+        t_s=t, plant=plant,
         M_alpha=Ma, M_beta=Mb, M_q=Mq, Z_alpha=Za, Z_beta=Zb, U=U, g=G0, KP=KP, KI=np.where(on, KI, 0.0),
         KD=KD, integrator_on=on, bend_omega=m[0], bend_zeta=m[1], bend_gain=m[2], bend_slope_gyro=m[3],
-        bend_slope_att=m[4], notch_omega=nw, notch_zeta_zero=nzz, notch_zeta_pole=nzp, actuator=act,
+        bend_slope_att=m[4], filters=chain, actuator=act,
         rate_gyro=None if gyro is None else SecondOrderSpec(*gyro), pade_order=pade_order)
+
+
+def make_chain(t_s, sections, names=()) -> FilterChain:
+    """A :class:`FilterChain` at the instants ``t_s`` from [(type, params), …]: params as in the
+    project (numbers, or (n,) arrays), ``num``/``den`` [x2, x1, x0] for a biquad; names
+    ``names[k]`` or ``<type><k+1>``."""
+    t = np.asarray(t_s, float)
+    n = t.size
+    K = len(sections)
+    num, den, centre, zeta = np.zeros((n, K, 3)), np.zeros((n, K, 3)), np.full((n, K), np.nan), np.full((n, K), np.nan)
+    for k, (typ, p) in enumerate(sections):
+        if typ == "biquad":
+            num[:, k], den[:, k] = p["num"], p["den"]
+        else:
+            num[:, k], den[:, k], centre[:, k], zeta[:, k] = section_coefficients(
+                typ, {key: np.broadcast_to(np.asarray(v, float), (n,)).copy() for key, v in p.items()})
+    nm = tuple(names[k] if k < len(names) else f"{typ}{k + 1}" for k, (typ, _) in enumerate(sections))
+    chain = FilterChain(t, nm, tuple(typ for typ, _ in sections), num, den)  # centre, ζ from the coefficients
+    given = ~np.isnan(centre)
+    return FilterChain(t, nm, chain.types, num, den, np.where(given, centre, chain.centre), (),
+                       np.where(given, zeta, chain.zeta))
 
 
 def block_loop_response(w, *, Ma, Mb, KP, KI, KD, gyro, actuator, mode, notch=None):

@@ -317,7 +317,7 @@ CASES = [
     ("simulate: prewarp above Nyquist", simulate_prewarp_nyquist, ["key 'controller.prewarp_rad_s'", "Nyquist"], None),
     ("simulate: unknown discretization", simulate_discretization,
      ["key 'controller.discretization.notch'", "unknown discretization 'bilinear'"], None),
-    ("export: notch above Nyquist", export_notch_above_nyquist, ["key 'notch.omega_rad_s'", "Nyquist"], None),
+    ("export: notch above Nyquist", export_notch_above_nyquist, ["key 'filters[0].omega_rad_s'", "Nyquist"], None),
 ]
 
 

@@ -1,5 +1,6 @@
 """Time shifts move the vehicle, never the flight software (``docs/stability.md`` § flight
-software and vehicle), and any subset of the ``notch_*`` columns overrides the project's notch.
+software and vehicle), and any subset of a section's ``<name>_*`` columns overrides the project's
+parameters (here the migrated notch section "notch": ``notch_omega``, ``notch_zeta_zero``, …).
 
 Oracles: the database columns read directly at t and t + Δt, and L(jω) written out here from
 Eq. 1, the bending equations, the gyro, the actuator with its delay and the notch."""
@@ -12,7 +13,7 @@ import pytest
 from gcs_core import design, load_project
 from gcs_core.errors import InputError
 from gcs_core.model import loop_model_from_design, open_loop_response, shifted_loop_model
-from gcs_core.model.loop import notch_parameters
+from gcs_core.model import filter_chain
 from gcs_core.samples import sample_path
 from gcs_core.units import G0
 
@@ -26,6 +27,16 @@ def _at(db, col, t):
     return np.interp(t, db.t_s, db[col])
 
 
+def _notch(chain, k=0):
+    """(ω, ζ_zero, ζ_pole) (n,) of notch section k: ω its centre frequency, the dampings read back
+    from its coefficients after checking their form [1, 2ζz·ω, ω²] / [1, 2ζp·ω, ω²]."""
+    b, a, w = chain.num[:, k], chain.den[:, k], chain.centre_rad_s()[:, k]
+    assert np.all(b[:, 0] == 1.0) and np.all(a[:, 0] == 1.0)
+    np.testing.assert_allclose(b[:, 2], w * w, rtol=1e-15)
+    np.testing.assert_allclose(a[:, 2], w * w, rtol=1e-15)
+    return w, b[:, 1] / (2.0 * w), a[:, 1] / (2.0 * w)
+
+
 @pytest.mark.parametrize("dt", [-2.0, 2.0])
 def test_tracking_notch_stays_on_the_nominal_schedule(vls_pitch, dt):
     """The sample's notch tracks bending mode 1: shifted by Δt, the vehicle's modes move to
@@ -35,22 +46,23 @@ def test_tracking_notch_stays_on_the_nominal_schedule(vls_pitch, dt):
     m0 = loop_model_from_design(vls_pitch)
     m = loop_model_from_design(vls_pitch, time_shift_s=dt)
     t_v = np.clip(g.t_s + dt, db.t_s[0], db.t_s[-1])
-    np.testing.assert_array_equal(m.notch_omega, m0.notch_omega)
-    np.testing.assert_allclose(m.notch_omega, _at(db, "bend1_omega", g.t_s), rtol=1e-14)
+    np.testing.assert_array_equal(m.filters.num, m0.filters.num)
+    np.testing.assert_array_equal(m.filters.den, m0.filters.den)
+    np.testing.assert_allclose(_notch(m.filters)[0], _at(db, "bend1_omega", g.t_s), rtol=1e-14)
     np.testing.assert_allclose(m.bend_omega[:, 0], _at(db, "bend1_omega", t_v), rtol=1e-14)
     np.testing.assert_allclose(m.M_alpha, _at(db, "M_alpha", t_v), rtol=1e-14, atol=1e-300)
     for k in ("KP", "KI", "KD", "integrator_on"):
         np.testing.assert_array_equal(getattr(m, k), getattr(m0, k))
     if dt > 0:
         i = int(np.argmin(np.abs(g.t_s - 101.0)))
-        assert m.notch_omega[i] == pytest.approx(38.5, abs=0.05)
+        assert _notch(m.filters)[0][i] == pytest.approx(38.5, abs=0.05)
         assert m.bend_omega[i, 0] == pytest.approx(101.7, abs=0.05)
 
 
 def test_dispersion_keeps_the_nominal_notch(vls_pitch):
     m0 = loop_model_from_design(vls_pitch)
     m = loop_model_from_design(vls_pitch, scale={"bend1_omega": 1.1, "M_alpha": 1.2})
-    np.testing.assert_array_equal(m.notch_omega, m0.notch_omega)
+    np.testing.assert_array_equal(m.filters.den, m0.filters.den)
     np.testing.assert_allclose(m.bend_omega[:, 0], 1.1 * m0.bend_omega[:, 0], rtol=1e-15)
     np.testing.assert_allclose(m.M_alpha, 1.2 * m0.M_alpha, rtol=1e-15)
 
@@ -70,10 +82,10 @@ def _L_oracle(db, project, t, dt, KP, KI, KD, w):
         sa = _at(db, f"bend{i}_slope_att", tv) if f"bend{i}_slope_att" in db else sg
         eta = ki / (s * s + 2 * zi * wi * s + wi * wi)
         theta_m, rate = theta_m + sa * eta, rate + sg * s * eta
-    g, a, n = project.rate_gyro, project.actuator, project.notch
+    g, a, n = project.rate_gyro, project.actuator, project.data["filters"][0]
     rate = rate * g.omega**2 / (s * s + 2 * g.zeta * g.omega * s + g.omega**2)
-    wn = n.tracking_ratio * _at(db, "bend1_omega", t)  # the flight software: nominal time
-    notch = (s * s + 2 * n.zeta_zero * wn * s + wn * wn) / (s * s + 2 * n.zeta_pole * wn * s + wn * wn)
+    wn = n["omega_rad_s"]["ratio"] * _at(db, "bend1_omega", t)  # the flight software: nominal time
+    notch = (s * s + 2 * n["zeta_zero"] * wn * s + wn * wn) / (s * s + 2 * n["zeta_pole"] * wn * s + wn * wn)
     act = a.omega**2 / (s * s + 2 * a.zeta * a.omega * s + a.omega**2) * np.exp(-s * a.delay)
     return notch * act * ((KP + KI / s) * theta_m + KD * rate)
 
@@ -98,7 +110,7 @@ def test_per_instant_shift_and_vehicle_hook(vls_pitch):
                            vehicle=lambda c: c.scaled(M_beta=0.9))
     tv = np.clip(t + shift, db.t_s[0], db.t_s[-1])
     np.testing.assert_allclose(m.M_beta, 0.9 * _at(db, "M_beta", tv), rtol=1e-14)
-    np.testing.assert_allclose(m.notch_omega, _at(db, "bend1_omega", t), rtol=1e-14)
+    np.testing.assert_allclose(_notch(m.filters)[0], _at(db, "bend1_omega", t), rtol=1e-14)
 
 
 def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
@@ -123,12 +135,13 @@ def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
                               g.KD[:1], g.integrator_on[:1], time_shift_s=2.0)
     assert seen and seen[0] is not None
     w, zz, zp = seen[0]
-    assert np.all(w == pytest.approx(rule.notch_omega[0], rel=1e-14))
-    assert np.all(zz == rule.notch_zeta_zero[0]) and np.all(zp == rule.notch_zeta_pole[0])
-    assert rule.notch_omega[0] == pytest.approx(38.5, abs=0.05)
+    rw, rzz, rzp = _notch(rule.filters)
+    assert np.all(w == pytest.approx(rw[0], rel=1e-14))
+    assert np.all(zz == pytest.approx(rzz[0], rel=1e-14)) and np.all(zp == pytest.approx(rzp[0], rel=1e-14))
+    assert rw[0] == pytest.approx(38.5, abs=0.05)
 
 
-# -- notch columns: any subset overrides the project's constants -------------------------------
+# -- section columns: any subset overrides the project's constants -----------------------------
 
 NOTCH = {"omega_rad_s": 20.0, "zeta_zero": 0.02, "zeta_pole": 0.4}
 
@@ -149,10 +162,12 @@ def test_only_notch_omega_column(synthetic_project):
     cols["notch_omega"] = 15.0 + 0.1 * cols["t_s"]
     dr = design(load_project(synthetic_project({"notch": NOTCH}, columns=cols)))
     m = loop_model_from_design(dr)
-    np.testing.assert_allclose(m.notch_omega, 15.0 + 0.1 * dr.gains.t_s, rtol=1e-12)
-    assert np.all(m.notch_zeta_zero == 0.02) and np.all(m.notch_zeta_pole == 0.4)
+    w, zz, zp = _notch(m.filters)
+    np.testing.assert_allclose(w, 15.0 + 0.1 * dr.gains.t_s, rtol=1e-12)
+    np.testing.assert_allclose(zz, 0.02, rtol=1e-14)
+    np.testing.assert_allclose(zp, 0.4, rtol=1e-14)
     # shifted: the column is flight software, read at nominal time
-    np.testing.assert_array_equal(loop_model_from_design(dr, time_shift_s=2.0).notch_omega, m.notch_omega)
+    np.testing.assert_array_equal(loop_model_from_design(dr, time_shift_s=2.0).filters.den, m.filters.den)
 
 
 def test_only_a_damping_column_with_a_tracking_notch(synthetic_project):
@@ -161,15 +176,17 @@ def test_only_a_damping_column_with_a_tracking_notch(synthetic_project):
     dr = design(load_project(synthetic_project({"notch": {**NOTCH, "track_bending_mode": 1, "tracking_ratio": 0.9}},
                                                columns=cols)))
     m = loop_model_from_design(dr)
-    np.testing.assert_allclose(m.notch_omega, 0.9 * m.bend_omega[:, 0], rtol=1e-14)
-    assert np.all(m.notch_zeta_pole == 0.6) and np.all(m.notch_zeta_zero == 0.02)
+    w, zz, zp = _notch(m.filters)
+    np.testing.assert_allclose(w, 0.9 * m.bend_omega[:, 0], rtol=1e-14)
+    np.testing.assert_allclose(zp, 0.6, rtol=1e-14)
+    np.testing.assert_allclose(zz, 0.02, rtol=1e-14)
 
 
 def test_notch_columns_without_a_project_notch_are_ignored(synthetic_project):
     cols = _columns()
     cols["notch_omega"] = np.full(cols["t_s"].size, 20.0)
     dr = design(load_project(synthetic_project({"notch": None}, columns=cols)))
-    assert not loop_model_from_design(dr).has_notch
+    assert not loop_model_from_design(dr).has_filters
 
 
 def test_notch_damping_column_above_the_pole_damping_is_an_error(synthetic_project):
@@ -178,7 +195,8 @@ def test_notch_damping_column_above_the_pole_damping_is_an_error(synthetic_proje
     z[cols["t_s"] > 40.0] = 0.5  # ≥ the project's zeta_pole = 0.4 from 40.5 s on
     cols["notch_zeta_zero"] = z
     dr = design(load_project(synthetic_project({"notch": NOTCH}, columns=cols)))
-    with pytest.raises(InputError, match=r"column 'notch_zeta_zero'.*t = 40\.5 s.*zeta_zero < zeta_pole"):
+    with pytest.raises(InputError, match=r"key 'filters\[0\]\.zeta_zero', column 'notch_zeta_zero', t = 40\.5 s: "
+                                         r"a notch needs zeta_zero < zeta_pole"):
         loop_model_from_design(dr)
 
 
@@ -192,13 +210,14 @@ def test_negative_notch_damping_column_is_refused_at_load(synthetic_project):
         design(load_project(synthetic_project({"notch": NOTCH}, columns=cols)))
 
 
-def test_notch_parameters_general_rule(vls_pitch):
-    """notch_parameters on a table: columns where present, else the constants (tracking ω)."""
+def test_filter_chain_general_rule(vls_pitch):
+    """filter_chain on a table: columns where present, else the project's parameters (tracking ω)."""
     c = vls_pitch.coefficients
     p = vls_pitch.project
-    w, zz, zp = notch_parameters(p, c)
+    w, zz, zp = _notch(filter_chain(p, c))
     np.testing.assert_array_equal(w, c["bend1_omega"])
     c2 = c.with_columns(notch_zeta_zero=np.full(c.t_s.size, 0.03))
-    w2, zz2, zp2 = notch_parameters(p, c2)
+    w2, zz2, zp2 = _notch(filter_chain(p, c2))
     np.testing.assert_array_equal(w2, w)
-    assert np.all(zz2 == 0.03) and np.all(zp2 == zp)
+    np.testing.assert_allclose(zz2, 0.03, rtol=1e-14)
+    np.testing.assert_array_equal(zp2, zp)

@@ -38,7 +38,9 @@ def test_sample_round_trip(name, tmp_path):
     ("lq.Q", [1, -1, 1], r"key 'lq.Q': must be positive semidefinite"),
     ("schedule.t_end_s", -1.0, r"key 'schedule.t_end_s'"),
     ("schedule.step_s", 0, r"key 'schedule.step_s'"),
-    ("schema_version", 2, r"schema_version"),
+    ("schema_version", 3, r"key 'schema_version': schema_version 3 is newer than this version of GCS Studio"),
+    ("schema_version", 0, r"key 'schema_version': unsupported schema_version 0"),
+    ("schema_version", "2", r"key 'schema_version': schema_version must be an integer"),
     ("notch", {"omega_rad_s": 20, "zeta_zero": 0.5, "zeta_pole": 0.1}, r"zeta_zero < zeta_pole"),
 ])
 def test_bad_project_keys(synthetic_project, key, value, match):

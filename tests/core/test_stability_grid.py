@@ -1,6 +1,8 @@
 """Adaptive grid, 2-D frequency grids in open_loop_response, lightly damped bending modes,
 Padé state space vs the exact closed form, flex-mode classification."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -161,8 +163,7 @@ def test_notch_on_a_mode_shares_the_mode_cluster(notch, zeta_mode, shared):
     m = make_model(2.5, -4.5, 2.0, 0.7, 1.1, actuator=(40, 0.7, 0.02), gyro=(100, 0.5),
                    modes=[(25.0, zeta_mode, 3.0, -0.05, 0.01)], notch=notch)
     w = base_grid(m, 10, 21)
-    alone = base_grid(type(m)(**{**m.__dict__, "notch_omega": None, "notch_zeta_zero": None,
-                                 "notch_zeta_pole": None}), 10, 21)
+    alone = base_grid(replace(m, filters=None), 10, 21)
     assert (w.shape[1] == alone.shape[1]) == shared
     # either way the notch dip and the mode peak are resolved: margins as on a 20x denser grid
     st = analyze_model(m)
