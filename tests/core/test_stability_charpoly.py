@@ -30,6 +30,12 @@ CASES = {
     "unstable-instants": dict(Ma=2.5, Mb=-4.5, KP=12.0 * (0.2 + S), KI=0.7, KD=6.6 * (0.2 + S),
                               actuator=(40, 0.7, 0.02), gyro=(100, 0.5),
                               modes=[(25, 0.002, 3.0, -0.05, 0.01)]),
+    "filter-chain": dict(Ma=2.5 + S, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1, actuator=(40, 0.7, 0.02), gyro=(100, 0.5),
+                         modes=[(25, 0.002, 3.0, -0.05, 0.01)], notch=(30, 0.05, 0.5),
+                         filters=[("lead_lag", {"omega_zero_rad_s": 4.0, "omega_pole_rad_s": 15.0}),
+                                  ("lowpass", {"omega_rad_s": 70.0, "zeta": 0.25}),
+                                  ("biquad", {"num": [0.5, 3.0, 900.0], "den": [1.0, 30.0, 900.0]}),
+                                  ("biquad", {"num": [0.0, 1.0, 20.0], "den": [0.0, 2.0, 80.0]})]),
     "no-delay-actuator": dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1, actuator=(40, 0.7, 0.0),
                               modes=[(25, 0.02, 3.0, -0.05, 0.01)]),
 }

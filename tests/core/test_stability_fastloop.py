@@ -10,6 +10,10 @@ from gcs_core.stability.fastloop import LoopEvaluator
 
 from stability_helpers import make_model
 
+CHAIN = [("lead_lag", {"omega_zero_rad_s": 4.0, "omega_pole_rad_s": 15.0}),
+         ("lowpass", {"omega_rad_s": 70.0, "zeta": 0.25}),
+         ("biquad", {"num": [0.5, 3.0, 900.0], "den": [1.0, 30.0, 900.0]}),
+         ("biquad", {"num": [0.0, 1.0, 20.0], "den": [0.0, 2.0, 80.0]})]
 CASES = [
     dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1),
     dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.0, KD=1.1, actuator=(40, 0.7, 0.02), gyro=(100, 0.5),
@@ -17,6 +21,10 @@ CASES = [
     dict(Ma=-1.0, Mb=-4.0, KP=1.5, KI=0.5, KD=0.6, plant="detailed", Mq=0.3, Za=0.5, Zb=0.1, U=300.0,
          actuator=(40, 0.7, 0.0), modes=[(25, 0.002, 3, -0.05, 0.01), (60, 0.01, 1, 0.02, -0.01),
                                          (90, 0.01, 1, 0.02, -0.01)]),
+    # a chain of every section type after the notch (first- and second-order, non-monic)
+    dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1, actuator=(40, 0.7, 0.02), gyro=(100, 0.5),
+         modes=[(25, 0.002, 3.0, -0.05, 0.01)], notch=(30, 0.05, 0.5),
+         filters=CHAIN),
 ]
 
 
