@@ -274,7 +274,55 @@ def export_notch_above_nyquist(d):
     return _sampled(d, "export", sample_s=0.2)
 
 
-CASES = [
+def _filters(filters, controller=None, command="analyze"):
+    def setup(d):
+        over = {"filters": filters, "analysis.time_shifts_s": [], "analysis.dispersions": []}
+        if controller is not None:
+            over["controller"] = controller
+        return [command, str(_project(d, **over)), "--out", str(d / "o")]
+    return setup
+
+
+def v1_bad_notch(d):
+    path = _project(d)
+    data = json.loads(path.read_text())
+    data.pop("filters")
+    data["schema_version"] = 1
+    data["notch"] = {"omega_rad_s": 20.0, "zeta_zero": 0.05, "zeta_pol": 0.5}
+    path.write_text(json.dumps(data))
+    return ["design", str(path), "--out", str(d / "o")]
+
+
+_N = {"type": "notch", "omega_rad_s": 20.0, "zeta_zero": 0.05, "zeta_pole": 0.5}
+FILTER_CASES = [
+    ("filter: unknown type", _filters([{"type": "lead-lag"}]),
+     ["project.json", "key 'filters[0].type'", "unknown section type \"lead-lag\" (did you mean 'lead_lag'?)",
+      "valid types: notch, lowpass, lead_lag, biquad"], None),
+    ("filter: zeta <= 0", _filters([dict(_N, zeta_zero=-0.01)]),
+     ["project.json", "key 'filters[0].zeta_zero'", "must be > 0"], None),
+    ("filter: notch zeta_zero >= zeta_pole", _filters([dict(_N, zeta_zero=0.5)]),
+     ["project.json", "key 'filters[0].zeta_zero'", "zeta_zero < zeta_pole"], None),
+    ("filter: tracking ratio <= 0", _filters([dict(_N, omega_rad_s={"track_mode": 1, "ratio": 0.0})]),
+     ["project.json", "key 'filters[0].omega_rad_s.ratio'", "must be > 0"], None),
+    ("filter: tune min >= max", _filters([dict(_N, omega_rad_s={"value": 20.0, "tune": {"min": 25.0, "max": 15.0}})]),
+     ["project.json", "key 'filters[0].omega_rad_s.tune'", "min = 25 must be below max = 15"], None),
+    ("filter: biquad not Hurwitz", _filters([{"type": "biquad", "num": [0, 0, 1], "den": [1, 2, -3]}]),
+     ["project.json", "key 'filters[0].den'", "not Hurwitz"], None),
+    ("filter: duplicate names", _filters([dict(_N, name="n"), dict(_N, name="n")]),
+     ["project.json", "key 'filters[1].name'", "duplicate section name 'n'"], None),
+    ("filter: tracked mode missing", _filters([dict(_N, omega_rad_s={"track_mode": 3})]),
+     ["project.json", "key 'filters[0].omega_rad_s.track_mode'", "tracks bending mode 3", "does not have"], None),
+    ("filter: section above Nyquist (analysis)", _filters([_N, {"type": "lowpass", "omega_rad_s": 200.0, "zeta": 0.7}],
+                                                          controller={"sample_s": 0.02}),
+     ["project.json", "key 'filters[1].omega_rad_s'", "Nyquist", "t = 0 s"], None),
+    ("filter: lead-lag pole above Nyquist (analysis)",
+     _filters([{"type": "lead_lag", "omega_zero_rad_s": 10.0, "omega_pole_rad_s": 400.0}],
+              controller={"sample_s": 0.02}),
+     ["project.json", "key 'filters[0].omega_pole_rad_s'", "Nyquist"], None),
+    ("v1 notch: unknown key", v1_bad_notch, ["project.json", "key 'notch.zeta_pol'", "did you mean 'zeta_pole'"], None),
+]
+
+CASES = FILTER_CASES + [
     ("corrupt .mat", corrupt_mat, ["db.mat", "not a MATLAB .mat file"], None),
     ("truncated .mat", truncated_mat, ["db.mat", "truncated or corrupt"], None),
     ("a zip given as the coefficient CSV", zip_as_csv, ["db.zip", "not a UTF-8 text CSV file"], None),

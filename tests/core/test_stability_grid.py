@@ -171,3 +171,22 @@ def test_notch_on_a_mode_shares_the_mode_cluster(notch, zeta_mode, shared):
     assert st.gm_high_db == pytest.approx(fine.gm_high_db, abs=1e-9)
     assert st.pm_deg == pytest.approx(fine.pm_deg, abs=1e-9)
     assert st.bend_peak_db == pytest.approx(fine.bend_peak_db, abs=1e-3)
+
+
+@pytest.mark.parametrize("section, own_cluster", [
+    (("lowpass", {"omega_rad_s": 70.0, "zeta": 0.1}), True),    # resonant: its own cluster
+    (("lowpass", {"omega_rad_s": 70.0, "zeta": 0.7}), False),   # well damped: the base grid suffices
+    (("lead_lag", {"omega_zero_rad_s": 5.0, "omega_pole_rad_s": 20.0}), False),
+    (("biquad", {"num": [1.0, 0.4, 1600.0], "den": [1.0, 40.0, 1600.0]}), True),  # lightly damped zeros
+])
+def test_lightly_damped_sections_get_a_cluster(section, own_cluster):
+    m = make_model(2.5, -4.5, 2.0, 0.7, 1.1, actuator=(40, 0.7, 0.02), gyro=(100, 0.5),
+                   modes=[(25.0, 0.005, 3.0, -0.05, 0.01)], filters=[section])
+    w = base_grid(m, 10, 21)
+    alone = base_grid(replace(m, filters=None), 10, 21)
+    assert (w.shape[1] == alone.shape[1] + 21) == own_cluster
+    st = analyze_model(m)
+    fine = analyze_model(m, grid_options={"per_decade": 200, "cluster_points": 201})
+    assert st.gm_high_db == pytest.approx(fine.gm_high_db, abs=1e-9)
+    assert st.pm_deg == pytest.approx(fine.pm_deg, abs=1e-9)
+    assert st.bend_peak_db == pytest.approx(fine.bend_peak_db, abs=1e-3)

@@ -57,6 +57,15 @@ def _oracle_unstable(c, pade=12):
     if c.get("notch"):
         w, zz, zp = c["notch"]
         L = control.ss(control.tf([1.0, 2 * zz * w, w * w], [1.0, 2 * zp * w, w * w])) * L
+    for typ, f in c.get("filters", ()):  # after the notch, in list order
+        if typ == "lead_lag":
+            tf = control.tf([1.0 / f["omega_zero_rad_s"], 1.0], [1.0 / f["omega_pole_rad_s"], 1.0])
+        elif typ == "lowpass":
+            w = f["omega_rad_s"]
+            tf = control.tf([w * w], [1.0, 2 * f["zeta"] * w, w * w])
+        else:
+            tf = control.tf(f["num"], f["den"])
+        L = control.ss(tf) * L
     if c.get("actuator"):
         wa, za, tau = c["actuator"]
         L = L * _second_order(wa, za)
@@ -92,6 +101,26 @@ LOOPS = {
     "double integrator, PID, integral too strong": (dict(Ma=0.0, Mb=-4.0, KP=0.2, KI=2.0, KD=0.1, actuator=ACT), 2),
     "bending mode, notch, delay": (dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1, actuator=(40.0, 0.7, 0.02),
                                         gyro=(100.0, 0.5), modes=[MODE], notch=(30.0, 0.05, 0.5)), 0),
+    "bending mode, filter chain, delay": (dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1, actuator=(40.0, 0.7, 0.02),
+                                               gyro=(100.0, 0.5), modes=[MODE], notch=(30.0, 0.05, 0.5),
+                                               filters=[("lead_lag", {"omega_zero_rad_s": 10.0,
+                                                                      "omega_pole_rad_s": 40.0}),
+                                                        ("lowpass", {"omega_rad_s": 150.0, "zeta": 0.5}),
+                                                        ("biquad", {"num": [0.0, 1.0, 300.0],
+                                                                    "den": [0.0, 1.5, 450.0]})]),
+                                          0),
+    # a lag that costs the rigid loop its phase margin: the chain's lag alone makes it unstable
+    "rigid loop destabilised by a lag section": (dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1,
+                                                      actuator=(40.0, 0.7, 0.02), gyro=(100.0, 0.5),
+                                                      filters=[("lead_lag", {"omega_zero_rad_s": 30.0,
+                                                                             "omega_pole_rad_s": 1.0})]), 2),
+    # open-loop poles in Re > 0 in the chain (sections the project refuses, the analysis counts them)
+    "unstable first-order section": (dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1, actuator=(40.0, 0.7, 0.02),
+                                          gyro=(100.0, 0.5), filters=[("biquad", {"num": [0.0, 0.0, -0.5],
+                                                                                  "den": [0.0, 1.0, -0.5]})]), 1),
+    "unstable second-order section": (dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1, actuator=(40.0, 0.7, 0.02),
+                                           gyro=(100.0, 0.5), filters=[("biquad", {"num": [0.0, 0.0, 1.0],
+                                                                                   "den": [1.0, -0.2, 1.0]})]), 2),
     "bending mode destabilised, delay": (dict(Ma=2.5, Mb=-4.5, KP=2.0, KI=0.7, KD=1.1, actuator=(40.0, 0.7, 0.02),
                                               gyro=(100.0, 0.5), modes=[(25.0, 0.002, 40.0, 0.03, 0.0)]), 2),
     "no control authority (Mβ = 0, after burnout), Mα > 0": (dict(Ma=2.5, Mb=0.0, KP=2.0, KI=0.7, KD=1.1,
