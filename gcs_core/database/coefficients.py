@@ -231,7 +231,7 @@ def _validate(table: CoefficientTable) -> list[str]:
         check_rows(om <= 0, "must be > 0", source=src, column=f"bend{n}_omega", t_s=t)
         check_rows((ze < 0) | (ze >= 1), "must be in [0, 1)", source=src, column=f"bend{n}_zeta", t_s=t)
     # any subset of the notch_* columns: each overrides its constant of the project's notch
-    # (model.loop.notch_parameters, which also checks zeta_zero < zeta_pole instant by instant)
+    # (gcs_core.model.filters.filter_chain, which also checks zeta_zero < zeta_pole instant by instant)
     if "notch_omega" in table.columns:
         check_rows(table.columns["notch_omega"] <= 0, "must be > 0", source=src, column="notch_omega", t_s=t)
     for col in ("notch_zeta_zero", "notch_zeta_pole"):
