@@ -4,7 +4,7 @@ python-control loop, in the same run.
     .venv/bin/python benchmarks/bench_stability.py [PROJECT|synthetic ...]
 
 PROJECT defaults to sample_projects/vls_pitch.json when it exists; ``synthetic`` is the
-synthetic vehicle (tests/synthetic.py: 300 instants, 1 bending mode, notch, actuator with
+synthetic vehicle (tests/synthetic.py: 300 instants, 1 bending mode, a notch section, actuator with
 delay, rate gyro).  Several arguments run one after the other.  The hot path times what
 ``analyze_model`` computes eagerly (poles, grid, every crossing, all margins, flex figures, the
 exact-delay Nyquist count and the Padé order of each instant, requirements); zeros and limit
@@ -41,7 +41,8 @@ def _project(arg):
     from synthetic import write_project
 
     d = tempfile.mkdtemp(prefix="gcs-bench-")
-    p = write_project(d, overrides={"notch": {"omega_rad_s": 20.0, "zeta_zero": 0.05, "zeta_pole": 0.5},
+    p = write_project(d, overrides={"filters": [{"type": "notch", "omega_rad_s": 20.0, "zeta_zero": 0.05,
+                                                 "zeta_pole": 0.5}],
                                     "schedule.step_s": 100.0 / 299})
     return load_project(p), "synthetic (tests/synthetic.py, notch, 1 mode)"
 
@@ -79,7 +80,7 @@ def naive(model):
 
 def naive_tf(model):
     """Per instant, the PACA-style script: python-control tf blocks (plant Eq. 1/2, bending,
-    actuator × Padé, gyro, notch, PI + rate) composed into L, then stability_margins, the
+    actuator × Padé, gyro, each filter section, PI + rate) composed into L, then stability_margins, the
     closed-loop poles and the zeros of L.  It writes the plant as a user's script would, apart
     from ``gcs_core`` (the timing baseline, not a second implementation)."""
     import control
@@ -107,9 +108,9 @@ def naive_tf(model):
         L = (model.KP[i] + model.KI[i] / s) * g_th + model.KD[i] * g_rate
         if act is not None:
             L = L * pade * act.omega**2 / (s**2 + 2 * act.zeta * act.omega * s + act.omega**2)
-        if model.has_notch:
-            w, zz, zp = model.notch_omega[i], model.notch_zeta_zero[i], model.notch_zeta_pole[i]
-            L = L * (s**2 + 2 * zz * w * s + w**2) / (s**2 + 2 * zp * w * s + w**2)
+        for k in range(model.filters.K if model.has_filters else 0):
+            (b2, b1, b0), (a2, a1, a0) = model.filters.num[i, k], model.filters.den[i, k]
+            L = L * (b2 * s**2 + b1 * s + b0) / (a2 * s**2 + a1 * s + a0)
         L = control.minreal(L, verbose=False)
         gm, pm, _, wpc, wgc, _ = control.stability_margins(L)
         p = control.poles(control.feedback(L, 1))
@@ -128,7 +129,8 @@ def run(project, name):
     design_result = design(project)
     model = loop_model_from_design(design_result)
     req = project.requirements
-    print(f"project: {name}: {model.n} instants, {model.n_modes} bending mode(s), notch={model.has_notch}, "
+    print(f"project: {name}: {model.n} instants, {model.n_modes} bending mode(s), "
+          f"filters={list(model.filters.types) if model.has_filters else []}, "
           f"delay={model.delay * 1e3:g} ms, gyro={model.rate_gyro is not None}")
 
     def hot():  # poles, grid, every crossing, margins, flex, Nyquist, requirements (zeros/limit cycles lazy)

@@ -268,3 +268,15 @@ def test_tunable_parameters_and_with_parameters(pitch_data):
         with_parameters(p.data, {"filters[2].omega_pole_rad_s.ratio": 1.0})
     with pytest.raises(InputError, match=r"filters\[1\]\.zeta\.tune': value 0\.95 is outside"):
         parse_project(with_parameters(p.data, {"filters[1].zeta": 0.95}))
+
+
+def test_chain_response_for_the_bode_plot(pitch, pitch_data):
+    from gcs_core.model import chain_response
+
+    p = _project(pitch_data, [s for s, _, _ in SECTIONS[:3]])
+    chain, F = chain_response(p, pitch.coefficients, W)
+    ref = np.prod([closed(1j * W) for _, closed, _ in SECTIONS[:3]], axis=0)
+    np.testing.assert_allclose(F[10], ref, rtol=1e-12)
+    assert chain.K == 3 and F.shape == (pitch.coefficients.t_s.size, W.size)
+    none, F0 = chain_response(_project(pitch_data, []), pitch.coefficients, W)
+    assert none is None and np.all(F0 == 1.0)

@@ -269,3 +269,49 @@ def test_t_to_zero_flex_figures_converge(mode_gain, cls):
     fin = np.isfinite(c.bend_pm_deg[:, 0])
     assert np.all(np.isfinite(d.flex.pm_deg[:, 0]) == fin)
     assert d.flex.pm_deg[fin, 0] == pytest.approx(c.bend_pm_deg[fin, 0], abs=0.1)
+
+
+CHAIN = [("lead_lag", {"omega_zero_rad_s": 10.0, "omega_pole_rad_s": 40.0}),
+         ("lowpass", {"omega_rad_s": 90.0, "zeta": 0.3}),
+         ("biquad", {"num": [0.0, 1.0, 60.0], "den": [0.0, 1.5, 90.0]})]
+
+
+def _chain_loop(n=3):
+    """_flex_loop with a chain of every section type after its notch."""
+    return make_model(np.linspace(1.0, 2.5, n), -4.0, 2.2, 0.6, 0.9, Mq=0.05, actuator=(50.0, 0.7, 0.012),
+                      gyro=(60.0, 0.7), modes=[(30.0, 0.01, 3.0, 0.02, 0.005)], notch=(30.0, 0.02, 0.5),
+                      filters=CHAIN)
+
+
+def test_chain_sections_discretised_by_their_block():
+    """A notch section by ``discretization.notch`` (Tustin prewarped at ω here), every other section
+    by ``discretization.filters`` (ZOH here): each discrete section against python-control's
+    ``sample_system`` of that section's transfer function."""
+    import control
+
+    T = 0.01
+    m = _chain_loop()
+    spec = parse_digital_controller({"sample_s": T, "discretization": {"notch": "tustin", "filters": "zoh"},
+                                     "prewarp_rad_s": {"notch": "centre"}})
+    ctl = discrete_loop(m, spec).controller
+    assert [s.name for s in ctl.sections] == ["notch", "lead_lag2", "lowpass3", "biquad4"]
+    tfs = [control.tf([1, 2 * 0.02 * 30, 900], [1, 2 * 0.5 * 30, 900]),
+           control.tf([1 / 10.0, 1], [1 / 40.0, 1]), control.tf([8100], [1, 2 * 0.3 * 90, 8100]),
+           control.tf([1, 60], [1.5, 90])]
+    refs = [control.sample_system(tfs[0], T, method="tustin", prewarp_frequency=30.0)]
+    refs += [control.sample_system(tf, T, method="zoh") for tf in tfs[1:]]
+    z = np.exp(1j * np.array([0.3, 5.0, 29.0, 30.0, 85.0, 250.0]) * T)
+    for sec, ref in zip(ctl.sections, refs):
+        zi = 1 / z
+        b, a = sec.beta[1], sec.alpha[1]
+        ours = (b[0] + zi * (b[1] + zi * b[2])) / (1 + zi * (a[0] + zi * a[1]))
+        np.testing.assert_allclose(ours, ref(z), rtol=1e-9, err_msg=sec.name)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS)
+def test_fast_evaluator_equals_the_augmented_state_space_with_a_chain(cfg):
+    loop = discrete_loop(_chain_loop(), parse_digital_controller(cfg))
+    w = np.array([0.05, 0.7, 3.0, 11.0, 29.0, 31.0, 70.0, 0.999 * loop.nyquist_rad_s])
+    fast = loop.response(w)
+    ref = loop.statespace().response(w)[:, :, 0, 0]
+    assert np.max(np.abs(fast - ref) / np.abs(ref)) < 1e-9
