@@ -7,7 +7,7 @@ actuator with its delay, a 1-cosine gust strong enough to saturate the nozzle.
 
 PROJECT defaults to sample_projects/vls_pitch.json when it exists, else a synthetic project
 (tests/synthetic.py) written to a temporary folder.  The solve_ivp reference integrates the same
-continuous blocks (P: actuator + plant + bending + gyro, C: controller + notch) with the same
+continuous blocks (P: actuator + plant + bending + gyro, C: controller + filter chain) with the same
 nozzle limits (rate-limited, hard-stopped actuator state), the delay as Padé(2) (solve_ivp has no delay), the plant constant
 per parameter segment at its mid-point (the simulator interpolates it within the segment: the
 difference is printed), the gains of each segment's mid-point; it is timed on a few runs and
@@ -36,7 +36,7 @@ from gcs_core.pipeline import design  # noqa: E402
 from gcs_core.project import load_project  # noqa: E402
 from gcs_core.simulation import RunSet, parse_scenario, simulate_batch  # noqa: E402
 from gcs_core.simulation.simulator import (  # noqa: E402
-    _breakpoints, _c_continuous, _model_blocks, _step_grid, scheduled_gains)
+    _breakpoints, _c_continuous, _model_blocks, _step_grid, chain_statespace, scheduled_gains)
 from gcs_core.simulation.segments import segment_steps  # noqa: E402
 from gcs_core.design.gains import integrator_windows  # noqa: E402
 
@@ -77,9 +77,8 @@ def ivp_reference(design_result, scen, gust_scale=1.0):
     t_mid = segs.t_mid
     edges_t = scen.t0 + segs.edges * dt
     blk, model = _model_blocks(design_result, scen, t_mid, RunSet.nominal(1), dt, None, None)
-    notch = (model.notch_omega, model.notch_zeta_zero, model.notch_zeta_pole) if model.has_notch else None
     g = scheduled_gains(design_result, scen.flight_time(t_mid))
-    Ac, Bc, Cc, Dc = _c_continuous(g.KP, g.KI, g.KD, g.integrator_on, notch)
+    Ac, Bc, Cc, Dc = _c_continuous(g.KP, g.KI, g.KD, g.integrator_on, chain_statespace(model))
     if tau > 0:
         Ad, Bd, Cd, Dd = (np.atleast_2d(m) for m in tf2ss(*pade_coefficients(float(tau), 2)))
     else:

@@ -31,7 +31,7 @@ COMMANDS = {
     "run": "design + analyze + simulate in one go (GCS steps 1-4)",
     "tune": "search Q and R until the stability margins and performance indexes meet the requirements",
     "report": "design report: self-contained HTML (interactive plots) and PDF",
-    "export": "gain tables, coefficients, state-space models and notch as CSV, JSON, .mat or a C header",
+    "export": "gain tables, coefficients, state-space models and filter chain as CSV, JSON, .mat or a C header",
     "montecarlo": "statistical (Monte Carlo) simulation of the design with dispersions",
     "warmup": "compile and cache the numba kernels (once after installing; servers do it at start)",
 }

@@ -12,15 +12,18 @@ __all__ = ["register"]
 def register(sub):
     p = sub.add_parser(
         "export",
-        help="gain tables, coefficients, state-space models and notch as CSV, JSON, .mat or a C header",
+        help="gain tables, coefficients, state-space models and filter chain as CSV, JSON, .mat or a C header",
         description="Design the project (GCS steps 1-2) and write, for digital and hardware-in-the-loop "
         "simulation: the gain tables with time and integrator flags, the coefficient tables, the "
-        "open-loop state-space models per instant and the notch parameters.  Formats: csv "
-        "(gain_table.csv, coefficients.csv, database.csv, statespace.csv, notch.csv), json "
+        "open-loop state-space models per instant and the filter chain (every section's continuous "
+        "coefficients per instant).  Formats: csv "
+        "(gain_table.csv, coefficients.csv, database.csv, statespace.csv, filters.csv), json "
         "(gcs_export.json), mat (gcs_export.mat, MATLAB/Simulink structs) and c (gcs_gains.h, "
         "static const tables with an interpolation helper).  With a sampled controller "
         "(controller.sample_s) every format also holds the discrete controller's coefficients per "
-        "gain-table row, and c the reference C99 step gcs_step() (gcs_controller.h/.c).  See docs/exports.md.",
+        "gain-table row (the gains and every filter section's discrete coefficients), the continuous "
+        "parameters of the scheduled sections, and c the reference C99 step gcs_step() "
+        "(gcs_controller.h/.c).  See docs/exports.md.",
     )
     add_project_arg(p)
     p.add_argument("--format", default="csv,json,mat,c", metavar="FMT",

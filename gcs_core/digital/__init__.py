@@ -18,14 +18,15 @@ from .plant import (ZOHDelayParts, anti_alias_statespace, augmented_zoh_statespa
                     zoh_delay_parts)
 from .sections import (METHODS, ContinuousSection, DiscreteSection, c2d_matched, c2d_tustin, c2d_zoh,
                        discretize_section, lowpass_section, notch_section)
-from .spec import (BLOCKS, CONTROLLER_KEYS, INTEGRATOR_FORMS, SENSORS, AntiAliasSpec, DigitalControllerSpec,
+from .spec import (BLOCKS, CENTRE_PARAMETER, CONTROLLER_KEYS, INTEGRATOR_FORMS, SENSORS, AntiAliasSpec,
+                   DigitalControllerSpec, section_block, section_key,
                    parse_digital_controller, split_delay)
 from .statespace import DiscreteStackedSS, dseries, zoh_integrals
 
 __all__ = [
-    "AntiAliasSpec", "BLOCKS", "CONTROLLER_INPUTS", "CONTROLLER_KEYS", "ContinuousSection", "DigitalController",
+    "AntiAliasSpec", "BLOCKS", "CENTRE_PARAMETER", "CONTROLLER_INPUTS", "CONTROLLER_KEYS", "ContinuousSection", "DigitalController",
     "DigitalControllerSpec", "DiscreteSection", "DiscreteStackedSS", "INTEGRATOR_FEEDTHROUGH", "INTEGRATOR_FORMS",
     "METHODS", "SENSORS", "SampledGains", "anti_alias_statespace", "build_digital_controller", "c2d_matched",
     "c2d_tustin", "c2d_zoh", "discretize_plant_zoh", "discretize_section", "dseries", "gains_at_samples",
-    "lowpass_section", "notch_section", "parse_digital_controller", "split_delay", "zoh_delay_parts", "ZOHDelayParts", "zoh_integrals",
+    "lowpass_section", "notch_section", "parse_digital_controller", "section_block", "section_key", "split_delay", "zoh_delay_parts", "ZOHDelayParts", "zoh_integrals",
 ]

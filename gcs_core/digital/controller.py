@@ -1,4 +1,4 @@
-"""The discrete flight controller: PI + rate law, then the discrete sections (notch, filters).
+"""The discrete flight controller: PI + rate law, then the discrete sections (the filter chain).
 
 One object, :class:`DigitalController`, holds the coefficients at n rows.  The rows are the
 sample instants of a simulation (gains from :func:`gains_at_samples`, interpolated per sample)
@@ -28,10 +28,10 @@ import numpy as np
 from ..design.gains import integrator_mask
 from ..model.loop import INTEGRATOR_OFF_POLE
 from .sections import ContinuousSection, DiscreteSection, notch_section
-from .spec import DigitalControllerSpec
+from .spec import DigitalControllerSpec, section_block, section_key
 from .statespace import DiscreteStackedSS, dseries
 
-__all__ = ["DigitalController", "SampledGains", "gains_at_samples", "build_digital_controller",
+__all__ = ["DigitalController", "SampledGains", "gains_at_samples", "build_digital_controller", "chain_arguments",
            "INTEGRATOR_FEEDTHROUGH", "CONTROLLER_INPUTS"]
 
 #: c of ξ_k = s_k + c·T·on_k·e_k for each integrator form.
@@ -242,15 +242,16 @@ def _rows(x, n):
 
 def build_digital_controller(spec: DigitalControllerSpec, KP, KI, KD, integrator_on, notch=None, filters=(),
                              t_s=None, notch_key: str = "key 'notch.omega_rad_s'",
-                             filter_keys=None) -> DigitalController:
+                             filter_keys=None, filter_blocks=None) -> DigitalController:
     """The discrete controller of ``spec`` at n rows.
 
     ``KP``, ``KI``, ``KD``, ``integrator_on``: (n,) or scalars (e.g. a :class:`SampledGains`'
     arrays); KI is forced to 0 where the integrator is off.  ``notch``: None, a
     :class:`ContinuousSection` or (ω [rad/s], ζ_zero, ζ_pole), scalars or (n,), discretised
     with ``spec``'s "notch" method and prewarp; ``filters``: continuous sections after the notch
-    (the "filters" block).  A centre frequency at or above Nyquist raises an InputError naming
-    ``notch_key`` (or ``filter_keys[i]``) and the first offending time of ``t_s``.
+    (the "filters" block, or ``filter_blocks[i]``: "notch" for a notch section of the project's
+    chain).  A centre frequency at or above Nyquist raises an InputError naming ``notch_key``
+    (or ``filter_keys[i]``) and the first offending time of ``t_s``.
     """
     sizes = [np.size(x) for x in (KP, KI, KD, integrator_on)]
     if isinstance(notch, ContinuousSection):
@@ -269,7 +270,8 @@ def build_digital_controller(spec: DigitalControllerSpec, KP, KI, KD, integrator
         sections.append(_expand(spec.discretize(sec, "notch", notch_key, t), n))
     for i, f in enumerate(filters):
         key = filter_keys[i] if filter_keys else f"section '{f.name}'"
-        sections.append(_expand(spec.discretize(f, "filters", key, t), n))
+        block = filter_blocks[i] if filter_blocks else "filters"
+        sections.append(_expand(spec.discretize(f, block, key, t), n))
     return DigitalController(spec.sample_s, spec.integrator, KPr, KIr, KDr, on, tuple(sections),
                              spec.compute_delay_s, t)
 
@@ -281,3 +283,15 @@ def _expand(sec: DiscreteSection, n: int) -> DiscreteSection:
         raise ValueError(f"section '{sec.name}' has {sec.n} rows, expected {n} or 1")
     return DiscreteSection(np.repeat(sec.beta, n, axis=0), np.repeat(sec.alpha, n, axis=0), sec.order, sec.name,
                            sec.sample_s, sec.method)
+
+
+def chain_arguments(chain) -> dict:
+    """The keyword arguments of :func:`build_digital_controller` for a project's filter chain (a
+    :class:`~gcs_core.model.filters.FilterChain`, or None): ``filters`` its continuous sections
+    in chain order, ``filter_blocks`` the ``discretization`` block of each (:func:`~.spec.section_block`:
+    "notch" for a notch, "filters" for the other types) and ``filter_keys`` the project key an
+    out-of-range centre frequency is reported under (:func:`~.spec.section_key`)."""
+    if chain is None or chain.K == 0:
+        return {}
+    return {"filters": chain.continuous_sections(), "filter_blocks": tuple(section_block(t) for t in chain.types),
+            "filter_keys": tuple(section_key(k, t) for k, t in enumerate(chain.types))}

@@ -29,11 +29,16 @@ from ..tables import did_you_mean
 from .sections import METHODS, ContinuousSection, DiscreteSection, discretize_section, lowpass_section
 
 __all__ = ["DigitalControllerSpec", "AntiAliasSpec", "parse_digital_controller", "describe_controller",
-           "split_delay", "BLOCKS",
+           "split_delay", "section_block", "section_key", "BLOCKS", "CENTRE_PARAMETER",
            "INTEGRATOR_FORMS", "SENSORS", "CONTROLLER_KEYS"]
 
-#: Blocks that ``discretization`` may name.
+#: Blocks that ``discretization`` may name.  A filter section of the project's chain
+#: (``filters``) is discretised by the "notch" block when its type is ``notch`` and by the
+#: "filters" block otherwise (:func:`section_block`).
 BLOCKS = ("controller", "notch", "filters")
+#: The parameter a section's centre frequency comes from, per section type (for error keys).
+CENTRE_PARAMETER = {"notch": "omega_rad_s", "lowpass": "omega_rad_s", "lead_lag": "omega_pole_rad_s",
+                    "biquad": "den"}
 #: Blocks that Tustin prewarping applies to (the integrator has its own ``integrator`` form).
 PREWARP_BLOCKS = ("notch", "filters")
 #: Forms of the discrete integrator.
@@ -46,6 +51,19 @@ CONTROLLER_KEYS = ("sample_s", "discretization", "prewarp_rad_s", "compute_delay
 #: invariant) → T/(z − 1) = forward Euler; matched (pole z = 1, the zero at infinity at z = −1,
 #: low-frequency gain matched) → (T/2)(z + 1)/(z − 1) = Tustin.
 DEFAULT_INTEGRATOR = {"tustin": "tustin", "zoh": "forward_euler", "matched": "tustin"}
+
+
+def section_block(section_type: str) -> str:
+    """The ``discretization``/``prewarp_rad_s`` block of a filter section of type
+    ``section_type``: "notch" for a notch, "filters" for every other type."""
+    return "notch" if section_type == "notch" else "filters"
+
+
+def section_key(index: int, section_type: str) -> str:
+    """The error key of section ``index`` (0-based) of the project's ``filters`` where its centre
+    frequency is out of range: ``key 'filters[i].omega_rad_s'`` (``omega_pole_rad_s`` of a
+    lead-lag, ``den`` of a biquad)."""
+    return f"key 'filters[{index}].{CENTRE_PARAMETER.get(section_type, 'omega_rad_s')}'"
 
 
 def split_delay(delay_s: float, sample_s: float) -> tuple[int, float]:

@@ -16,13 +16,13 @@ from pathlib import Path
 from ..errors import InputError
 from .cheader import C_FILE, c_header, write_c
 from .cstep import C_CONTROLLER_FILES, C_REALS, controller_c_files
-from .data import GAIN_COLUMNS, NOTCH_COLUMNS, ExportData, export_data
+from .data import FILTER_COEFFICIENTS, GAIN_COLUMNS, ExportData, export_data, filter_columns
 from .writers import (CSV_FILES, DIGITAL_CSV_FILES, JSON_FILE, MAT_FILE, mat_dict, statespace_long, to_json_dict,
                       write_csv, write_json, write_mat)
 
 __all__ = ["EXPORT_FORMATS", "ExportData", "export_data", "write_exports", "parse_formats", "c_header",
-           "mat_dict", "to_json_dict", "statespace_long", "GAIN_COLUMNS", "NOTCH_COLUMNS", "CSV_FILES",
-           "DIGITAL_CSV_FILES",
+           "mat_dict", "to_json_dict", "statespace_long", "GAIN_COLUMNS", "FILTER_COEFFICIENTS", "filter_columns",
+           "CSV_FILES", "DIGITAL_CSV_FILES",
            "JSON_FILE", "MAT_FILE", "C_FILE", "C_CONTROLLER_FILES", "C_REALS", "controller_c_files"]
 
 _WRITERS = {"csv": write_csv, "json": write_json, "mat": write_mat, "c": write_c}

@@ -1,8 +1,9 @@
 """C99 header of the gain tables for flight software and hardware-in-the-loop rigs.
 
 ``gcs_gains.h`` holds ``static const double`` tables on their time grid, the integrator
-flags as ``static const unsigned char``, the coefficient tables, the notch parameters, the
-open-loop state-space matrices per instant and two ``static inline`` helpers:
+flags as ``static const unsigned char``, the coefficient tables, the filter chain's continuous
+coefficients per section, the open-loop state-space matrices per instant and two ``static
+inline`` helpers:
 ``gcs_interp`` (linear interpolation clamped at the ends, as numpy.interp) and
 ``gcs_flag_at`` (the flag of the grid instant at or before t, as ``GainTable.at``).
 It compiles warning-free with ``cc -Wall -Wextra -Werror -std=c99`` (tested).
@@ -74,6 +75,13 @@ def _nested(name: str, M: np.ndarray, dims: str, where: str) -> str:
         rows = ["{" + ", ".join(_num(v, where) for v in M[k, i]) + "}" for i in range(M.shape[1])]
         blocks.append("    { /* instant %d */\n        %s\n    }" % (k, ",\n        ".join(rows)))
     return f"static const double {name}{dims} = {{\n" + ",\n".join(blocks) + "\n};\n"
+
+
+def _rows(name: str, M: np.ndarray, dims: str, where: str) -> str:
+    """A 2-D table [instant][column], one brace per instant."""
+    rows = ["{" + ", ".join(_num(v, where) for v in row) + "}" for row in M]
+    lines = [", ".join(rows[i:i + 2]) for i in range(0, len(rows), 2)]
+    return f"static const double {name}{dims} = {{\n    " + ",\n    ".join(lines) + "\n};\n"
 
 
 def _names(name: str, names, dim: str) -> str:
@@ -159,13 +167,17 @@ def c_header(data: ExportData) -> str:
     for k, v in data.database.items():
         name = "gcs_db_t_s" if k == "t_s" else f"gcs_db_{c_identifier(k)}"
         out.append(_array(name, v, "[GCS_DB_N]", f"database.{k}"))
-    out.append("\n/* Notch (s^2 + 2 zeta_zero w s + w^2)/(s^2 + 2 zeta_pole w s + w^2) on gcs_t_s */\n")
-    if data.notch is None:
-        out.append("#define GCS_HAS_NOTCH 0\n")
-    else:
-        out.append("#define GCS_HAS_NOTCH 1\n")
-        for k in ("omega_rad_s", "zeta_zero", "zeta_pole"):
-            out.append(_array(f"gcs_notch_{k}", data.notch[k], "[GCS_N]", f"notch.{k}"))
+    out.append("\n/* Filter chain after the PI + rate law, sections in order, on gcs_t_s: section k is\n"
+               " * H(s) = (num[0] s^2 + num[1] s + num[2]) / (den[0] s^2 + den[1] s + den[2]) */\n")
+    out.append(f"#define GCS_N_FILTERS {len(data.filter_sections)}\n")
+    if data.filters is not None:
+        out.append(_names("gcs_filter_names", [x[0] for x in data.filter_sections], "GCS_N_FILTERS"))
+        out.append(_names("gcs_filter_types", [x[1] for x in data.filter_sections], "GCS_N_FILTERS"))
+        for name, _typ, _order in data.filter_sections:
+            ident = c_identifier(name)
+            for part, cols in (("num", ("b2", "b1", "b0")), ("den", ("a2", "a1", "a0"))):
+                M = np.stack([data.filters[f"{name}_{c}"] for c in cols], axis=1)
+                out.append(_rows(f"gcs_filter_{ident}_{part}", M, "[GCS_N][3]", f"filters.{name}.{part}"))
     out.append("\n/* Open loop u -> y per instant of gcs_t_s (close with u = -y): x' = A x + B u, y = C x + D u */\n")
     out.append(f"#define GCS_NX {nx}\n#define GCS_NU {nu}\n#define GCS_NY {ny}\n")
     out.append(_names("gcs_ss_states", data.states, "GCS_NX"))

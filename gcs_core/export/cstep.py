@@ -3,9 +3,9 @@
 ``gcs_controller.h`` / ``gcs_controller.c`` are the difference equations of
 :class:`gcs_core.digital.DigitalController.step` (the ones the simulator runs), with the gains
 of each sample from the gain-table rows by the rule of :func:`gcs_core.digital.gains_at_samples`
-and the notch either constant (its discrete coefficients) or, when scheduled, discretised each
-sample from its interpolated continuous parameters by the Tustin closed form of
-:func:`gcs_core.digital.c2d_tustin`.  No allocation, no global state (the caller owns the
+and the filter chain's K sections in order, each either constant (its discrete coefficients) or,
+when scheduled, discretised each sample from its interpolated continuous parameters by the Tustin
+closed form of :func:`gcs_core.digital.c2d_tustin`.  No allocation, no global state (the caller owns the
 ``gcs_state``), no recursion; arithmetic in ``double`` or ``float`` (``real``), flight time in
 ``double``.  It compiles with ``cc -std=c99 -Wall -Wextra -Werror -pedantic`` (tested, and run
 against the simulator in ``tests/core/test_export_controller.py``).
@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import InputError
 from .cheader import _comment, c_string
 from .data import ExportData
+from .digital import SECTION_PARAMETERS
 
 __all__ = ["C_CONTROLLER_FILES", "C_REALS", "controller_c_files"]
 
@@ -51,6 +52,11 @@ def _flags(name: str, values, dim: str) -> str:
     return f"static const unsigned char {name}[{dim}] = {{\n    " + ",\n    ".join(lines) + "\n};\n"
 
 
+def _n_w(d) -> int:
+    """Length of the state array w: the sum of the section orders (at least 1: C has no empty array)."""
+    return max(1, sum(x.order for x in d.sections))
+
+
 def _header(data: ExportData, real: str) -> str:
     d = data.digital
     return "".join([
@@ -65,11 +71,14 @@ def _header(data: ExportData, real: str) -> str:
         f"#define GCS_REAL_IS_FLOAT {1 if real == 'float' else 0}\n",
         f"#define GCS_SAMPLE_S {_lit(d.sample_s, 'double', 'controller.sample_s')}\n",
         f"#define GCS_COMPUTE_DELAY_S {_lit(d.compute_delay_s, 'double', 'controller.compute_delay_s')}\n",
-        f"#define GCS_HAS_NOTCH {1 if d.has_notch else 0}\n",
-        f"#define GCS_NOTCH_SCHEDULED {1 if d.notch_schedule is not None else 0}\n\n",
+        f"#define GCS_N_SECTIONS {len(d.sections)}\n",
+        f"#define GCS_N_SCHEDULED {len(d.scheduled_sections)}\n",
+        f"#define GCS_NW {_n_w(d)}\n\n",
         "/* Controller state: s the integrator's accumulator (integral of the error [rad s]),\n",
-        " * w the notch's Direct Form II transposed states.  Zero it with gcs_init(). */\n",
-        "typedef struct {\n    gcs_real s;\n    gcs_real w[2];\n} gcs_state;\n\n",
+        " * w the filter sections' Direct Form II transposed states, in chain order"
+        f"{_comment(' (' + ', '.join(f'{x.name}: {x.order}' for x in d.sections) + ')') if d.sections else ' (none)'}.\n",
+        " * Zero it with gcs_init(). */\n",
+        "typedef struct {\n    gcs_real s;\n    gcs_real w[GCS_NW];\n} gcs_state;\n\n",
         "void gcs_init(gcs_state *x);\n\n",
         "/* One sample at flight time t_flight_s [s]: attitude reference and measurement [rad], rate\n",
         " * measurement [rad/s] -> nozzle command beta_c [rad] (positive as in docs/conventions.md). */\n",
@@ -106,26 +115,128 @@ static gcs_real gcs_interp(const double *t, const gcs_real *y, size_t n, double 
 """
 
 
+_TUSTIN2 = """
+/* Tustin s = K (z - 1)/(z + 1) of (b2 s^2 + b1 s + b0)/(a2 s^2 + a1 s + a0) -> c = {b0, b1, b2, a1, a2}
+ * of (c0 + c1 z^-1 + c2 z^-2)/(1 + c3 z^-1 + c4 z^-2) (gcs_core.digital.c2d_tustin). */
+static void gcs_tustin2(gcs_real b2, gcs_real b1, gcs_real b0, gcs_real a2, gcs_real a1, gcs_real a0, gcs_real K,
+                        gcs_real c[5])
+{
+    const gcs_real K2 = K * K;
+    const gcs_real d = a2 * K2 + a1 * K + a0;
+    c[0] = (b2 * K2 + b1 * K + b0) / d;
+    c[1] = ((gcs_real)2 * (b0 - b2 * K2)) / d;
+    c[2] = (b2 * K2 - b1 * K + b0) / d;
+    c[3] = ((gcs_real)2 * (a0 - a2 * K2)) / d;
+    c[4] = (a2 * K2 - a1 * K + a0) / d;
+}
+"""
+
+_TUSTIN1 = """
+/* Tustin of the first-order (b1 s + b0)/(a1 s + a0) -> c = {b0, b1, 0, a1, 0} (c2d_tustin). */
+static void gcs_tustin1(gcs_real b1, gcs_real b0, gcs_real a1, gcs_real a0, gcs_real K, gcs_real c[5])
+{
+    const gcs_real d = a1 * K + a0;
+    c[0] = (b1 * K + b0) / d;
+    c[1] = (b0 - b1 * K) / d;
+    c[2] = (gcs_real)0;
+    c[3] = (a0 - a1 * K) / d;
+    c[4] = (gcs_real)0;
+}
+"""
+
+#: The continuous coefficients of a scheduled section from its parameters (C expressions of the
+#: gcs_real variables named after :data:`~.digital.SECTION_PARAMETERS`), and the centre frequency
+#: its Tustin transform is prewarped at: (b2, b1, b0, a2, a1, a0), centre.
+_SCHEDULED_FORMS = {
+    "notch": (("one", "two * zeta_zero * omega_rad_s", "omega_rad_s * omega_rad_s", "one",
+               "two * zeta_pole * omega_rad_s", "omega_rad_s * omega_rad_s"), "omega_rad_s"),
+    "lowpass": (("zero", "zero", "omega_rad_s * omega_rad_s", "one", "two * zeta * omega_rad_s",
+                 "omega_rad_s * omega_rad_s"), "omega_rad_s"),
+    "lead_lag": (("zero", "omega_pole_rad_s / omega_zero_rad_s", "omega_pole_rad_s", "zero", "one",
+                  "omega_pole_rad_s"), "omega_pole_rad_s"),  # (ωp/ωz·s + ωp)/(s + ωp)
+}
+
+
+def _used_coefficients(sec) -> tuple[str, ...]:
+    """The coefficient expressions of a scheduled section that its C block passes on."""
+    coef = _SCHEDULED_FORMS[sec.type][0]
+    return coef if sec.order == 2 else (coef[1], coef[2], coef[4], coef[5])
+
+
+def _tustin_k(sec, T: float, real: str, centre: str) -> tuple[str, str]:
+    """(C expression of the Tustin K of a scheduled section, comment)."""
+    pw = sec.prewarp
+    if pw == "centre":
+        tan = "tanf" if real == "float" else "tan"
+        return f"{centre} / {tan}({_lit(0.5, real, '')} * {centre} * {_lit(T, real, 'T')})", \
+            "Tustin prewarped at the section's own frequency of the sample"
+    if pw == "none":
+        return _lit(2.0 / T, real, "T"), "plain bilinear transform, K = 2/T"
+    return _lit(float(pw) / np.tan(0.5 * float(pw) * T), real, "prewarp_rad_s"), \
+        f"Tustin prewarped at {float(pw):.17g} rad/s"
+
+
+def _check_scheduled(d) -> None:
+    for i, sec in enumerate(d.sections):
+        if not sec.scheduled:
+            continue
+        if sec.method != "tustin":
+            raise InputError(f"the C controller recomputes a scheduled filter section by Tustin only; section "
+                             f"'{sec.name}' (filters[{i}]) is scheduled and discretised by {sec.method!r} (block "
+                             f"'{sec.block}'; export csv, json or mat for its parameters and rule)",
+                             key="key 'controller.discretization'")
+        if sec.type not in _SCHEDULED_FORMS:
+            raise InputError(f"the C controller cannot recompute section '{sec.name}' (filters[{i}]): a {sec.type} "
+                             "with coefficients that change over the flight (export csv, json or mat)",
+                             key=f"key 'filters[{i}]'")
+
+
+def _section_code(k: int, sec, j: int, real: str, T: float) -> str:
+    """The C block of section k (states x->w[j …]) inside gcs_step: v → y."""
+    lines = [f"    {{   /* section {k + 1}: {_comment(sec.name)} ({sec.type}, order {sec.order}, "
+             f"{'scheduled' if sec.scheduled else 'constant'}) */\n"]
+    if sec.scheduled:
+        centre = _SCHEDULED_FORMS[sec.type][1]
+        tokens = set(" ".join(_used_coefficients(sec) + (centre,)).replace("*", " ").replace("/", " ").split())
+        params = [p for p in SECTION_PARAMETERS[sec.type] if p in tokens]
+        for p in params:
+            lines.append(f"        const gcs_real {p} = gcs_interp(gcs_filter_t_s, gcs_sec{k}_{p}, GCS_FILTER_N, t);\n")
+        kexpr, note = _tustin_k(sec, T, real, centre)
+        lines.append(f"        const gcs_real K = {kexpr};  /* {note} */\n")
+        lines.append("        gcs_real c[5];\n")
+        lines.append(f"        gcs_tustin{sec.order}({', '.join(_used_coefficients(sec))}, K, c);\n")
+    else:
+        lines.append(f"        const gcs_real *c = gcs_sec{k};\n")
+    lines.append(f"        const gcs_real y = c[0] * v + x->w[{j}];\n")
+    if sec.order == 2:
+        lines += [f"        const gcs_real w1 = c[1] * v - c[3] * y + x->w[{j + 1}];\n",
+                  f"        x->w[{j + 1}] = c[2] * v - c[4] * y;\n",
+                  f"        x->w[{j}] = w1;\n"]
+    else:
+        lines.append(f"        x->w[{j}] = c[1] * v - c[3] * y;\n")
+    lines += ["        v = y;\n", "    }\n"]
+    return "".join(lines)
+
+
 def _source(data: ExportData, real: str) -> str:
     d = data.digital
     rows = d.rows
     n = rows["t_s"].size
     T = d.sample_s
-    sch = d.notch_schedule
-    if sch is not None and d.methods["notch"] != "tustin":
-        raise InputError(f"the C controller recomputes a scheduled notch by Tustin only; this project's notch "
-                         f"is scheduled and discretised by {d.methods['notch']!r} (export csv, json or mat "
-                         f"for its parameters and rule)", key="key 'controller.discretization'")
+    _check_scheduled(d)
+    sch = d.filter_schedule
+    scheduled = d.scheduled_sections
     out = [
         "/* gcs_controller.c: see gcs_controller.h.  The law at each sample (docs/digital-controller.md):\n",
         " *   e = theta_ref - theta_m, on = integrator flag, xi = s + c*T*on*e, s += T*on*e\n",
-        " *   v = KP*e + KI*xi - KD*omega_m,  beta_c = notch(v)  (Direct Form II transposed)\n",
+        " *   v = KP*e + KI*xi - KD*omega_m,  beta_c = the filter sections in order applied to v\n",
+        " *   (each Direct Form II transposed)\n",
         f" * integrator {d.integrator} (c = {d.integrator_c:g}); discretisation "
         f"{_comment(', '.join(f'{k} {v}' for k, v in d.methods.items()))}.\n",
         " * Gains per sample: KP, KD interpolated between the gain-table rows; the integrator flag of\n",
         " * the row at or before t, off inside the integrator-off windows; KI interpolated over the\n",
         " * rows where the integrator is on, 0 where off. */\n",
-        *(["#include <math.h>\n"] if sch is not None else []),
+        *(["#include <math.h>\n"] if any(s.prewarp == "centre" for s in scheduled) else []),
         "#include <stddef.h>\n#include \"gcs_controller.h\"\n\n",
         f"static const char gcs_controller_project[] = {c_string(data.project_name)};\n\n",
         f"#define GCS_ROWS {n}\n",
@@ -144,37 +255,44 @@ def _source(data: ExportData, real: str) -> str:
     if nw:
         out.append(_table("double", "gcs_off_t0", d.off_windows[:, 0], "GCS_N_WINDOWS", real, "integrator_off"))
         out.append(_table("double", "gcs_off_t1", d.off_windows[:, 1], "GCS_N_WINDOWS", real, "integrator_off"))
-    if d.has_notch and sch is None:
-        out.append("/* the notch's discrete coefficients (the same at every row) */\n")
-        for c in ("b0", "b1", "b2", "a1", "a2"):
-            out.append(f"static const gcs_real gcs_notch_{c} = {_lit(rows[f'notch_{c}'][0], real, 'notch')};\n")
-    elif sch is not None:
-        out.append("/* the scheduled notch (s^2 + 2 zz w s + w^2)/(s^2 + 2 zp w s + w^2) on its grid, "
-                   "discretised each sample by Tustin */\n")
-        out.append(f"#define GCS_NOTCH_N {sch['t_s'].size}\n")
-        out.append(_table("double", "gcs_notch_t_s", sch["t_s"], "GCS_NOTCH_N", real, "notch.t_s"))
-        for k in ("omega_rad_s", "zeta_zero", "zeta_pole"):
-            out.append(_table("gcs_real", f"gcs_notch_{k}", sch[k], "GCS_NOTCH_N", real, f"notch.{k}"))
-        pw = d.prewarp["notch"]
-        if pw == "centre":
-            kexpr = f"w / {'tanf' if real == 'float' else 'tan'}({_lit(0.5, real, '')} * w * {_lit(T, real, 'T')})"
-            out.append("/* Tustin prewarped at the notch frequency of the sample */\n")
-        elif pw == "none":
-            kexpr = _lit(2.0 / T, real, "T")
-            out.append("/* plain bilinear transform, K = 2/T */\n")
+    if sch is not None:
+        out.append("/* the scheduled sections' continuous parameters on their grid (linear in between) */\n")
+        out.append(f"#define GCS_FILTER_N {sch['t_s'].size}\n")
+        out.append(_table("double", "gcs_filter_t_s", sch["t_s"], "GCS_FILTER_N", real, "filters.t_s"))
+    for k, sec in enumerate(d.sections):
+        if sec.scheduled:
+            for col, v in sch.items():
+                if col.startswith(f"{sec.name}_"):
+                    p = col[len(sec.name) + 1:]
+                    out.append(_table("gcs_real", f"gcs_sec{k}_{p}", v, "GCS_FILTER_N", real, f"filters[{k}].{p}"))
         else:
-            kexpr = _lit(float(pw) / np.tan(0.5 * float(pw) * T), real, "prewarp_rad_s")
-            out.append(f"/* Tustin prewarped at {float(pw):.17g} rad/s */\n")
-        out.append(f"#define GCS_TUSTIN_K(w) ({kexpr})\n")
-    two = _lit(2.0, real, "")
+            vals = ", ".join(_lit(rows[f"{sec.name}_{c}"][0], real, f"filters[{k}]") for c in ("b0", "b1", "b2", "a1",
+                                                                                                 "a2"))
+            out.append(f"/* section {k + 1} ({_comment(sec.name)}): discrete b0, b1, b2, a1, a2, the same at every "
+                       f"row */\nstatic const gcs_real gcs_sec{k}[5] = {{{vals}}};\n")
     zero = _lit(0.0, real, "")
     out.append(_HELPERS)
+    if any(s.order == 2 for s in scheduled):
+        out.append(_TUSTIN2)
+    if any(s.order == 1 for s in scheduled):
+        out.append(_TUSTIN1)
+    consts = []
+    if scheduled:
+        used = set(" ".join(e for x in scheduled for e in _used_coefficients(x)).replace("*", " ").replace("/", " ")
+                   .split())
+        for name, value in (("zero", 0.0), ("one", 1.0), ("two", 2.0)):
+            if name in used:
+                consts.append(f"    const gcs_real {name} = {_lit(value, real, '')};\n")
+    j, blocks = 0, []
+    for k, sec in enumerate(d.sections):
+        blocks.append(_section_code(k, sec, j, real, T))
+        j += sec.order
     out.append(f"""
 void gcs_init(gcs_state *x)
 {{
+    int i;
     x->s = {zero};
-    x->w[0] = {zero};
-    x->w[1] = {zero};
+    for (i = 0; i < GCS_NW; ++i) x->w[i] = {zero};
 }}
 
 gcs_real gcs_step(gcs_state *x, double t_flight_s, gcs_real theta_ref, gcs_real theta_meas, gcs_real rate_meas)
@@ -182,7 +300,7 @@ gcs_real gcs_step(gcs_state *x, double t_flight_s, gcs_real theta_ref, gcs_real 
     const double t = t_flight_s;
     const gcs_real kp = gcs_interp(gcs_row_t_s, gcs_row_KP, GCS_ROWS, t);
     const gcs_real kd = gcs_interp(gcs_row_t_s, gcs_row_KD, GCS_ROWS, t);
-    int on = gcs_row_flag[gcs_row_at(gcs_row_t_s, GCS_ROWS, t)];
+{''.join(consts)}    int on = gcs_row_flag[gcs_row_at(gcs_row_t_s, GCS_ROWS, t)];
     gcs_real ki, e, ei, s, v;
 #if GCS_N_WINDOWS > 0
     int i;
@@ -196,32 +314,7 @@ gcs_real gcs_step(gcs_state *x, double t_flight_s, gcs_real theta_ref, gcs_real 
     s = x->s;
     v = kp * e + ki * (s + {_lit(d.integrator_c * T, real, 'c*T')} * ei) - kd * rate_meas;
     x->s = s + {_lit(T, real, 'T')} * ei;
-#if GCS_HAS_NOTCH
-    {{
-        gcs_real b0, b1, b2, a1, a2, y, w1;
-#if GCS_NOTCH_SCHEDULED
-        const gcs_real w = gcs_interp(gcs_notch_t_s, gcs_notch_omega_rad_s, GCS_NOTCH_N, t);
-        const gcs_real zz = gcs_interp(gcs_notch_t_s, gcs_notch_zeta_zero, GCS_NOTCH_N, t);
-        const gcs_real zp = gcs_interp(gcs_notch_t_s, gcs_notch_zeta_pole, GCS_NOTCH_N, t);
-        const gcs_real K = GCS_TUSTIN_K(w);
-        const gcs_real K2 = K * K, c0 = w * w, n1 = {two} * zz * w, d1 = {two} * zp * w;
-        const gcs_real d2 = K2 + d1 * K + c0;
-        b0 = (K2 + n1 * K + c0) / d2;
-        b1 = ({two} * (c0 - K2)) / d2;
-        b2 = (K2 - n1 * K + c0) / d2;
-        a1 = ({two} * (c0 - K2)) / d2;
-        a2 = (K2 - d1 * K + c0) / d2;
-#else
-        b0 = gcs_notch_b0; b1 = gcs_notch_b1; b2 = gcs_notch_b2; a1 = gcs_notch_a1; a2 = gcs_notch_a2;
-#endif
-        y = b0 * v + x->w[0];
-        w1 = b1 * v - a1 * y + x->w[1];
-        x->w[1] = b2 * v - a2 * y;
-        x->w[0] = w1;
-        v = y;
-    }}
-#endif
-    (void)gcs_controller_project;
+{''.join(blocks)}    (void)gcs_controller_project;
     return v;
 }}
 """)

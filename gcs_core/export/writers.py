@@ -17,10 +17,11 @@ __all__ = ["write_csv", "write_json", "write_mat", "statespace_long", "to_json_d
 #: Floats in CSV files: 17 significant digits round-trip a double exactly.
 FLOAT_FORMAT = "%.17g"
 CSV_FILES = {"gains": "gain_table.csv", "coefficients": "coefficients.csv", "database": "database.csv",
-             "statespace": "statespace.csv", "notch": "notch.csv"}
-#: The CSV files of a sampled controller (``controller.sample_s``; the notch schedule only when scheduled).
+             "statespace": "statespace.csv", "filters": "filters.csv"}
+#: The CSV files of a sampled controller (``controller.sample_s``; the section list always, the
+#: filter schedule only when a section is scheduled).
 DIGITAL_CSV_FILES = {"rows": "digital_controller.csv", "rule": "digital_rule.csv",
-                     "notch": "digital_notch_schedule.csv"}
+                     "sections": "digital_sections.csv", "schedule": "digital_filter_schedule.csv"}
 JSON_FILE = "gcs_export.json"
 MAT_FILE = "gcs_export.mat"
 JSON_FORMAT_VERSION = 1
@@ -58,20 +59,23 @@ def _write_frame(path: Path, df) -> Path:
 
 def write_csv(data: ExportData, out: Path) -> list[Path]:
     """``gain_table.csv``, ``coefficients.csv`` (schedule grid), ``database.csv`` (full
-    resolution), ``statespace.csv`` (long format) and ``notch.csv`` (when there is a notch)."""
+    resolution), ``statespace.csv`` (long format) and ``filters.csv`` (the filter chain's continuous
+    coefficients, when there are filters); with a sampled controller the ``DIGITAL_CSV_FILES``."""
     out = Path(out)
     paths = [_write_frame(out / CSV_FILES["gains"], _frame(data.gains)),
              _write_frame(out / CSV_FILES["coefficients"], _frame(data.coefficients)),
              _write_frame(out / CSV_FILES["database"], _frame(data.database)),
              _write_frame(out / CSV_FILES["statespace"], statespace_long(data))]
-    if data.notch is not None:
-        paths.append(_write_frame(out / CSV_FILES["notch"], _frame(data.notch)))
+    if data.filters is not None:
+        paths.append(_write_frame(out / CSV_FILES["filters"], _frame(data.filters)))
     d = data.digital
     if d is not None:
         paths.append(_write_frame(out / DIGITAL_CSV_FILES["rows"], _frame(d.rows)))
         paths.append(_write_frame(out / DIGITAL_CSV_FILES["rule"], _frame(_rule_rows(d))))
-        if d.notch_schedule is not None:
-            paths.append(_write_frame(out / DIGITAL_CSV_FILES["notch"], _frame(d.notch_schedule)))
+        if d.sections:
+            paths.append(_write_frame(out / DIGITAL_CSV_FILES["sections"], _frame(_section_columns(d.sections))))
+        if d.filter_schedule is not None:
+            paths.append(_write_frame(out / DIGITAL_CSV_FILES["schedule"], _frame(d.filter_schedule)))
     return paths
 
 
@@ -88,6 +92,13 @@ def _rule_rows(d) -> dict:
     return {"key": [k for k, _ in items], "value": [_plain(v) for _, v in items]}
 
 
+def _section_columns(sections) -> dict:
+    """The exported sections as columns (name, type, order, block, discretization, prewarp_rad_s,
+    scheduled)."""
+    rows = [s.to_dict() for s in sections]
+    return {k: [_plain(r[k]) for r in rows] for k in rows[0]}
+
+
 def _plain(v):
     if isinstance(v, (bool, np.bool_)):
         return int(v)
@@ -98,7 +109,8 @@ def _digital_json(d) -> dict:
     return {**{k: (_plain(v) if not isinstance(v, dict) else {b: _plain(x) for b, x in v.items()})
                for k, v in d.rule().items()},
             "rows": _lists(d.rows), "integrator_off_windows": d.off_windows.tolist(),
-            "notch_schedule": None if d.notch_schedule is None else _lists(d.notch_schedule)}
+            "sections": [{k: _plain(v) for k, v in s.to_dict().items()} for s in d.sections],
+            "filter_schedule": None if d.filter_schedule is None else _lists(d.filter_schedule)}
 
 
 def _lists(cols: dict) -> dict:
@@ -124,7 +136,10 @@ def to_json_dict(data: ExportData) -> dict:
                        "outputs": list(data.outputs), "A": data.A.tolist(), "B": data.B.tolist(),
                        "C": data.C.tolist(), "D": data.D.tolist(),
                        "closed_loop": "u = -y"},
-        "notch": None if data.notch is None else _lists(data.notch),
+        "filters": None if data.filters is None else {
+            "sections": [{"name": n, "type": t, "order": o} for n, t, o in data.filter_sections],
+            "coefficients": "H(s) = (b2 s^2 + b1 s + b0)/(a2 s^2 + a1 s + a0) per section, in chain order",
+            **_lists(data.filters)},
     }
     if data.gain_source != "lq":
         out["gain_source"] = data.gain_source
@@ -162,11 +177,12 @@ def mat_dict(data: ExportData) -> dict:
         extra["digital"] = {
             **{k: (v if not isinstance(v, dict) else {b: _plain(x) for b, x in v.items()})
                for k, v in rule.items() if not isinstance(v, bool)},
-            "notch_scheduled": float(rule["notch_scheduled"]),
             "rows": {k: _col(v) for k, v in d.rows.items()},
             "integrator_off_windows": np.asarray(d.off_windows, float).reshape(-1, 2),
-            "notch_schedule": ({"present": 0.0} if d.notch_schedule is None
-                               else {"present": 1.0, **{k: _col(v) for k, v in d.notch_schedule.items()}})}
+            "sections": {k: (_cell([str(x) for x in v]) if any(isinstance(x, str) for x in v) else _col(v))
+                         for k, v in _section_columns(d.sections).items()} if d.sections else {"present": 0.0},
+            "filter_schedule": ({"present": 0.0} if d.filter_schedule is None
+                                else {"present": 1.0, **{k: _col(v) for k, v in d.filter_schedule.items()}})}
     info = {"project": data.project_name, "gcs_version": data.version, "generated": data.generated,
             "units": "SI, radians", "closed_loop": "u = -y"}
     if data.gain_source != "lq":
@@ -184,8 +200,11 @@ def mat_dict(data: ExportData) -> dict:
                        "B": np.moveaxis(data.B, 0, -1), "C": np.moveaxis(data.C, 0, -1),
                        "D": np.moveaxis(data.D, 0, -1), "states": _cell(data.states),
                        "inputs": _cell(data.inputs), "outputs": _cell(data.outputs)},
-        "notch": ({"present": 0.0} if data.notch is None
-                  else {"present": 1.0, **{k: _col(v) for k, v in data.notch.items()}}),
+        "filters": ({"present": 0.0} if data.filters is None
+                    else {"present": 1.0, "names": _cell([s[0] for s in data.filter_sections]),
+                          "types": _cell([s[1] for s in data.filter_sections]),
+                          "orders": _col([s[2] for s in data.filter_sections]),
+                          **{k: _col(v) for k, v in data.filters.items()}}),
         "events": {"name": _cell([e[0] for e in data.events]), "t_s": _col([e[1] for e in data.events]),
                    "kind": _cell([e[2] for e in data.events])},
         **extra,

@@ -151,7 +151,7 @@ def dispersed_margins(design_result, runs, frequency_range=None, stack_runs: int
 
     The loop of each run is the design's loop with its dispersed coefficients (Mα, Mβ, Mq, Zα,
     Zβ, bending ω and ζ factors), the plant at t + Δt (``time_shift_s``), the actuator bandwidth and
-    delay factors; gains and notch stay nominal.  Runs sharing the actuator are analysed in
+    delay factors; gains and the filter chain stay nominal.  Runs sharing the actuator are analysed in
     stacked calls of at most ``stack_runs`` runs (runs × instants); otherwise one call per
     distinct actuator.  One run per call by default: a stack of m runs holds m times the
     analysis arrays of the instants (6.4 MiB per run on the sample) for no gain in speed
@@ -191,8 +191,9 @@ def dispersed_margins(design_result, runs, frequency_range=None, stack_runs: int
         c = replace(c.with_columns(**sub.disperse(c, n)), t_s=np.tile(t, m))  # runs outer, instants inner
         tile = lambda a: None if a is None else np.tile(a, m)  # noqa: E731
         model = build_loop_model(project, c, tile(g.KP), tile(g.KI), tile(g.KD), tile(g.integrator_on))
-        model = replace(model, notch_omega=tile(nominal.notch_omega), notch_zeta_zero=tile(nominal.notch_zeta_zero),
-                        notch_zeta_pole=tile(nominal.notch_zeta_pole))
+        # the flight software's filter chain stays the nominal one (nominal times, nominal modes), tiled
+        model = replace(model, filters=None if nominal.filters is None
+                        else nominal.filters.select(np.tile(np.arange(n), m)))
         if act is not None:
             model = replace(model, actuator=replace(act, omega=act.omega * float(om_s), delay=act.delay * float(dl_s)))
         st = analyze_model(model, project.requirements, zeros=False, limit_cycle_instants=[], frequency_range=fr)

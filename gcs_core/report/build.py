@@ -19,6 +19,7 @@ from ..model.loop import format_instants
 from ..simulation import scenario_performance, simulate
 from ..stability import StabilityResult, analyze
 
+from .filters import filters_section
 from .figures import (event_gain_table, event_instants, flex_figure, gain_figures, margin_figures,
                       nichols_figure, pole_zero_figure)
 from .model import (
@@ -114,9 +115,9 @@ def inputs_section(design_result, hashes) -> Section:
         items.append(("actuator", "ideal"))
     g = p.rate_gyro
     items.append(("rate gyro", f"ω = {fmt(g.omega)} rad/s, ζ = {fmt(g.zeta)}" if g is not None else "ideal"))
-    n = p.notch
-    items.append(("notch", f"ω = {fmt(n.omega)} rad/s, ζ zero = {fmt(n.zeta_zero)}, ζ pole = {fmt(n.zeta_pole)}"
-                  if n is not None else "none"))
+    secs = p.filters
+    items.append(("filters", ", ".join(f"{s.name} ({s.type})" for s in secs) + " (section Filter chain)"
+                  if secs else "none"))
     an = p.analysis
     items.append(("analysis", f"{an.plant} plant, bending modes {'on' if an.bending_modes else 'off'}, "
                   f"Padé order {an.pade_order}"))
@@ -226,8 +227,9 @@ def build_report(bundle, *, compute: bool = True, date: str | None = None) -> Re
     perf_sec, perf_checks, perf_warn = _performance(b, compute)
     warnings += list(stab_warn) + list(perf_warn)
     checks = design_checks(design_result) + list(stab_checks) + list(perf_checks)
-    sections = (inputs_section(design_result, hashes), lq_section(design_result), gains_section(design_result),
-                stab_sec, perf_sec)
+    filt_sec = filters_section(design_result)
+    sections = (inputs_section(design_result, hashes),) + ((filt_sec,) if filt_sec is not None else ()) \
+        + (lq_section(design_result), gains_section(design_result), stab_sec, perf_sec)
     if b.montecarlo is not None:
         from .statistical import montecarlo_section
 
@@ -330,7 +332,7 @@ def flex_section(design_result, stab) -> Section:
                        "from −180°; the worst case of an instant is its most severe class over the box's samples "
                        "(docs/stability.md § mode dispersions).")
     text = ("Each mode's box is sampled at its vertices, face centres, centre, 7 interior points and the nominal "
-            "point, the other modes nominal; the flight software (gains, notch) stays nominal."
+            "point, the other modes nominal; the flight software (gains, filter chain) stays nominal."
             if mw is not None else "The project gives no analysis.mode_dispersions: nominal figures only.")
     return Section("stability-flex", "Bending modes", paragraphs=(text,), tables=(table,),
                    figures=(flex_figure(design_result, stab),))

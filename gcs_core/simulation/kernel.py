@@ -22,7 +22,8 @@ with the same operation order, in float64:
 6. C block with the gains of the step k + 1, ``gains[k + 1] = (KP, KI, KD, on)``: continuous
    (FOH) — the block's discrete matrices are linear in the gains (``simulator._c_units``),
    Φ = Φ0 + KI·Φ_I and G = on·G_on + KP·G_P + KD·G_D + KI·G_I, so they are combined per step
-   from the segment's unit matrices — or sampled: at the ticks only, the difference equations of
+   from the segment's unit matrices, and u_c = Df·(KP·e + KI·ξ − KD·ω_m) + Cf·x_f with the filter
+   chain's feedthrough Df and output row Cf — or sampled: at the ticks only, the difference equations of
    ``gcs_core.digital.DigitalController.step`` line for line (integrator with c = ``fopt[F_C_INT]``,
    Direct Form II transposed sections), with the coefficients of the tick (``dgain``, ``dsec``),
    the command held in between;
@@ -126,7 +127,7 @@ def _fault(val, k, r, add, has_add, sc, has_scale, scale_from, stuck_from, sv, i
 
 @njit(cache=True)
 def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-                 dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro,
+                 dgain, dsec, dord, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro,
                  sc_att, sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
     """Advance run ``r`` over the steps k0 … k1 − 1 (see :func:`advance` for the arguments)."""
     nx = x.shape[1]
@@ -369,12 +370,16 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
                 s = xcv[0]
                 v = dgain[jt, 0] * e1 + dgain[jt, 1] * (s + cT * ei) - dgain[jt, 2] * m1g
                 xcv[0] = s + Ts * ei
+                i1 = 1
                 for q in range(n_sec):
-                    i1 = 1 + 2 * q
                     yq = dsec[jt, q, 0] * v + xcv[i1]
-                    s1 = dsec[jt, q, 1] * v - dsec[jt, q, 3] * yq + xcv[i1 + 1]
-                    xcv[i1 + 1] = dsec[jt, q, 2] * v - dsec[jt, q, 4] * yq
-                    xcv[i1] = s1
+                    if dord[q] == 2:
+                        s1 = dsec[jt, q, 1] * v - dsec[jt, q, 3] * yq + xcv[i1 + 1]
+                        xcv[i1 + 1] = dsec[jt, q, 2] * v - dsec[jt, q, 4] * yq
+                        xcv[i1] = s1
+                    else:
+                        xcv[i1] = dsec[jt, q, 1] * v - dsec[jt, q, 3] * yq
+                    i1 += dord[q]
                     v = yq
                 u_c = v
         else:
@@ -388,12 +393,13 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
                     s += xcv[j] * cPb[i, j]
                 xcn[i] = (((s + ki * xi * cUb[0, i]) + (kp * cUb[1, i] + ki * cUb[3, i]) * e0)
                           + (kp * cUb[2, i] + ki * cUb[4, i]) * e1) + kd * (cUb[5, i] * m0g + cUb[6, i] * m1g)
-            s = ki * xcn[0]
+            dch = cCb[0]  # the chain's feedthrough Df: u_c = Df·(KI ξ + KP e − KD ω_m) + Cf·x_f
+            s = dch * (ki * xcn[0])
             for j in range(nc):
                 xcv[j] = xcn[j]
             for j in range(1, nc):
                 s += xcv[j] * cCb[j]
-            u_c = (s + kp * e1) - kd * m1g
+            u_c = (s + dch * (kp * e1)) - dch * (kd * m1g)
             m0a = m1a
             m0g = m1g
         ring[r, w] = u_c
@@ -454,7 +460,7 @@ def _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
 
 @njit(cache=True, nogil=True)
 def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-            dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
+            dgain, dsec, dord, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro, sc_att,
             sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz):
     """Advance the runs r0 … r1 − 1 over the steps k0 … k1 − 1 (one parameter segment).
 
@@ -464,11 +470,12 @@ def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
     first to its last step (interpolated linearly when ``iopt[I_BLEND]``).  Controller unit
     matrices of the segment's first step (``simulator._c_units``): ``cPhi`` (nc, nc) = Φ0, ``cU``
     (7, nc) rows Φ_I[:, ξ], G0_P, G1_P, G0_I, G1_I (θref columns), G0_D, G1_D (ω_m columns), ``cCn``
-    (nc,) the notch output row, and ``dcPhi``, ``dcU``, ``dcCn`` their changes to the last step;
+    (nc,) the filter chain's feedthrough Df (entry 0) and output row Cf (entries 1 …), and ``dcPhi``, ``dcU``, ``dcCn`` their changes to the last step;
     ``cxi`` (2,) the ξ row of G0_on, G1_on (continuous controller only; dummies when sampled);
     ``dgain`` (n_ticks, 4) = (KP, KI, KD, on) and ``dsec`` (n_ticks, n_sections, 5) = (β0, β1, β2,
-    α1, α2) of each tick of a sampled controller (second-order sections, two states each after
-    the integrator's accumulator; dummies when continuous);
+    α1, α2) of each tick of a sampled controller, ``dord`` (n_sections,) each section's order (its
+    number of states, after the integrator's accumulator, in chain order; dummies when
+    continuous);
     ``gains`` (n_steps + 1, 4) = (KP, KI, KD, on) per step.  Signals: ``theta_ref``, ``t``
     (n_steps + 1,); ``alpha_w`` and ``dist`` (1 or n_runs, n_steps + 1); ``trim`` (1, n_steps + 1)
     the trim nozzle [rad].  Delay: ``n_d`` (n_runs,) whole steps, ``f_d`` (n_runs,) fraction.
@@ -479,7 +486,7 @@ def advance(r0, r1, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU
     """
     for r in range(r0, r1):
         _advance_run(r, k0, k1, PhiT, G0T, G1T, Cm, dPhiT, dG0T, dG1T, dCm, cPhi, cU, cCn, dcPhi, dcU, dcCn, cxi,
-                     dgain, dsec, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro,
+                     dgain, dsec, dord, gains, theta_ref, t, alpha_w, dist, trim, n_d, f_d, sensor_bias, add_att, add_gyro,
                      sc_att, sc_gyro, iopt, fopt, x, xc, meas0, ring, sv, iv, r_theta, r_alpha, r_meas, r_cmd, r_noz)
 
 

@@ -120,9 +120,10 @@ def reference_loop(loop) -> tuple:
                 g_w0, g_w1, g_t0, g_t1 = G0[0, :, 2], G1[0, :, 2], G0[0, :, 3], G1[0, :, 3]
                 CmT = Cm[0].T
             if not sampled:
-                nPhiT = (cu.Phi0[j] + wb * (cu_last.Phi0[j] - cu.Phi0[j]))[1:, 1:].T  # notch block (ξ decoupled)
+                fPhiT = (cu.Phi0[j] + wb * (cu_last.Phi0[j] - cu.Phi0[j]))[1:, 1:].T  # chain block (ξ decoupled)
                 uI, uP0, uP1, uI0, uI1, uD0, uD1 = (row[1:] for row in cu.U[j] + wb * (cu_last.U[j] - cu.U[j]))
-                Cn = (cu.Cn[j] + wb * (cu_last.Cn[j] - cu.Cn[j]))[1:]
+                Cn = cu.Cn[j] + wb * (cu_last.Cn[j] - cu.Cn[j])
+                dch, Cf = Cn[0], Cn[1:]  # the chain's feedthrough and output row
             # delay line: u_d at k and k+1
             if same_delay:
                 n0, f0 = int(n_d[0]), float(f_d[0])
@@ -213,11 +214,11 @@ def reference_loop(loop) -> tuple:
                 e0 = theta_ref[k] - meas0[:, 0]
                 e1 = theta_ref[k + 1] - meas1[:, 0]
                 xi = xc[:, 0].copy()
-                notch = ((((xc[:, 1:] @ nPhiT + (ki * xi)[:, None] * uI) + e0[:, None] * (kp * uP0 + ki * uI0))
-                          + e1[:, None] * (kp * uP1 + ki * uI1)) + kd * (meas0[:, 1, None] * uD0 + meas1[:, 1, None] * uD1))
+                xf = ((((xc[:, 1:] @ fPhiT + (ki * xi)[:, None] * uI) + e0[:, None] * (kp * uP0 + ki * uI0))
+                       + e1[:, None] * (kp * uP1 + ki * uI1)) + kd * (meas0[:, 1, None] * uD0 + meas1[:, 1, None] * uD1))
                 xc[:, 0] = xi + on * (h0 * e0 + h1 * e1)
-                xc[:, 1:] = notch
-                u_c = ((ki * xc[:, 0] + xc[:, 1:] @ Cn) + kp * e1) - kd * meas1[:, 1]
+                xc[:, 1:] = xf
+                u_c = ((dch * (ki * xc[:, 0]) + xc[:, 1:] @ Cf) + dch * (kp * e1)) - dch * (kd * meas1[:, 1])
                 meas0 = meas1
             Ubuf[pad + k + 1] = u_c
             # ---- record ----

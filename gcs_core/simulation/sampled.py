@@ -3,8 +3,8 @@ controller ticks (``docs/digital-controller.md``, ``docs/simulation.md`` § samp
 
 With ``controller.sample_s`` = T the flight software runs at t_j = t₀ + j·T (scenario axis): the
 gains of the gain table at the tick's flight time (:func:`~gcs_core.digital.gains_at_samples`,
-the design's integrator-off windows giving the edges), the notch of the flight-software rule
-(:func:`gcs_core.model.loop.notch_parameters`, nominal time) at the same instant, both
+the design's integrator-off windows giving the edges), the filter chain of the flight-software
+rule (:func:`gcs_core.model.filters.filter_chain`, nominal time) at the same instant, both
 discretised by :func:`~gcs_core.digital.build_digital_controller` row by row.  The simulator's
 integration step divides T (and, when it can, the total delay τ_c + τ_a), so the ticks fall on
 steps and the held command enters the delay line as an exact staircase.
@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..digital.controller import DigitalController, build_digital_controller, gains_at_samples
+from ..digital.controller import DigitalController, build_digital_controller, chain_arguments, gains_at_samples
 from ..digital.spec import DigitalControllerSpec, parse_digital_controller
 from ..design.gains import integrator_windows
-from ..model.loop import notch_parameters
+from ..model.filters import filter_chain
 
 __all__ = ["digital_spec", "steps_per_period", "sampled_controller"]
 
@@ -47,12 +47,13 @@ def sampled_controller(design_result, spec: DigitalControllerSpec, t_flight_tick
     """The discrete controller with one row per tick, at flight times ``t_flight_ticks`` [s]
     (nominal time: a time-shifted plant keeps the flight software's schedule).
 
-    Chain: PI + rate → notch (when the project has one); KP, KD interpolated, KI between the
-    rows where the integrator is on, the flag from the windows (:func:`gains_at_samples`)."""
+    Chain: PI + rate → the project's filter sections in list order; KP, KD interpolated, KI
+    between the rows where the integrator is on, the flag from the windows
+    (:func:`gains_at_samples`)."""
     g = design_result.gains
     tf = np.asarray(t_flight_ticks, float)
     gs = gains_at_samples(g.t_s, g.KP, g.KI, g.KD, g.integrator_on, tf,
                           off_windows=integrator_windows(design_result))
     db = design_result.database
-    notch = notch_parameters(design_result.project, db.at(np.clip(tf, db.t_s[0], db.t_s[-1])))
-    return build_digital_controller(spec, gs.KP, gs.KI, gs.KD, gs.integrator_on, notch=notch, t_s=tf)
+    chain = filter_chain(design_result.project, db.at(np.clip(tf, db.t_s[0], db.t_s[-1])))
+    return build_digital_controller(spec, gs.KP, gs.KI, gs.KD, gs.integrator_on, t_s=tf, **chain_arguments(chain))

@@ -2,7 +2,7 @@
 
 The database is interpolated linearly between its rows (:mod:`gcs_core.tables`), so every
 entry of the plant matrices is piecewise linear in time.  Over a segment the simulator takes
-the discrete matrices of the plant (and of the notch) at the first and at the last step of the
+the discrete matrices of the plant (and of the filter chain) at the first and at the last step of the
 segment and interpolates them linearly in between, step by step (``kernel.advance``): a plant
 that follows its own data to second order.  The interpolated matrices are updated every
 ``every[j]`` steps, at the weight of the group's middle step (:func:`blend_weights`), with
@@ -14,7 +14,9 @@ them from the gain table at every step or controller sample (``simulator.schedul
 The segments follow a documented rule (``docs/simulation.md``).  The monitored quantities are
 every entry a(t) of the continuous A, B and C of :func:`~gcs_core.model.statespace.plant_statespace`
 (Mα, Mβ, Mq, Zα/U, Zβ/U, g/U, the wind column, −ωᵢ², −2ζᵢωᵢ, the modal gains and slopes) and the
-notch frequency, each measured against its size s_a = max(|a|, FLOOR·max|a|, L_a).  FLOOR keeps
+coefficients of every filter section (numerator and denominator divided by the denominator's
+leading coefficient: b2, b1, b0, a1, a0 of a monic section, e.g. 2ζ_z·ω, ω², 2ζ_p·ω of a notch),
+each measured against its size s_a = max(|a|, FLOOR·max|a|, L_a).  FLOOR keeps
 an entry that passes through zero (a modal slope) from being refined without end; L_a is the
 scale of the closed loop the entry competes with, from the design's ωd (the natural frequency
 of the rigid closed loop): ωd² for the stiffness terms of the q̇ row (Mα, the wind column), ωd
@@ -54,7 +56,8 @@ import numpy as np
 from ..model.loop import build_loop_model
 from ..model.statespace import plant_statespace
 
-__all__ = ["Segmentation", "segment_steps", "blend_weights", "DEFAULT_TOL", "BLEND_DAMPING", "DEFAULT_MAX_S",
+__all__ = ["Segmentation", "segment_steps", "blend_weights", "chain_entries", "DEFAULT_TOL", "BLEND_DAMPING",
+           "DEFAULT_MAX_S",
            "MIN_STEPS", "FLOOR", "BLEND_EVERY"]
 
 #: Default departure of each plant entry from the straight line over a segment (relative).
@@ -119,9 +122,19 @@ def _from_edges(edges, t0, dt, change=None, tol=DEFAULT_TOL) -> Segmentation:
     return Segmentation(edges, first, last, np.repeat(np.arange(edges.size - 1), np.diff(edges)), every)
 
 
+def chain_entries(chain) -> np.ndarray:
+    """(n, 6·K): each section's [b2, b1, b0, a2, a1, a0] of a
+    :class:`~gcs_core.model.filters.FilterChain` divided by its leading denominator coefficient
+    (a2 for a second-order section, a1 for a first-order one), section after section: the
+    quantities the segments follow for the chain (entries that never change are dropped there)."""
+    lead = np.where(chain.den[:, :, :1] != 0.0, chain.den[:, :, :1], chain.den[:, :, 1:2])
+    return np.concatenate([chain.num / lead, chain.den / lead], axis=2).reshape(chain.n, -1)
+
+
 def _plant_entries(design_result, t_plant, plant, bending):
     """(values (n, n_entries), loop scales (n_entries,), bending ω (n, N), bending ζ (n, N)): the
-    entries of A, B and C of the plant and the notch frequency at the plant times ``t_plant`` [s],
+    entries of A, B and C of the plant and every filter section's coefficients
+    (:func:`chain_entries`) at the plant times ``t_plant`` [s],
     the loop scale L_a of each (module docstring; 0 where there is none), and the modes."""
     db = design_result.database
     c = db.at(np.clip(t_plant, db.t_s[0], db.t_s[-1]))
@@ -141,9 +154,10 @@ def _plant_entries(design_result, t_plant, plant, bending):
         sA[a, :], sA[a, q], sB[a, :] = wd, 1.0, wd  # α̇ row: rates against ωd
     parts = [ps.A.reshape(n, -1), ps.B.reshape(n, -1), ps.C.reshape(n, -1)]
     scales = [sA.ravel(), sB.ravel(), np.zeros(ps.C[0].size)]
-    if model.has_notch:
-        parts.append(np.asarray(model.notch_omega, float)[:, None])
-        scales.append(np.zeros(1))
+    if model.has_filters:
+        coef = chain_entries(model.filters)
+        parts.append(coef)
+        scales.append(np.zeros(coef.shape[1]))
     return np.concatenate(parts, axis=1), np.concatenate(scales), model.bend_omega, model.bend_zeta
 
 

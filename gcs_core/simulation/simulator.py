@@ -6,7 +6,7 @@ Structure of one integration step k → k+1 (fixed step dt, every run of the bat
                           │  nonlinearity on the actuator output (rate limit, position limit,
                           │  dead zone, backlash), fed back into P as a correction input δ
                           ▼
-                 sensors (θ_m, ω_m) + faults ──▶ [C block: PI + rate controller → notch] ──u_c──▶ delay line
+                 sensors (θ_m, ω_m) + faults ──▶ [C block: PI + rate controller → filter chain] ──u_c──▶ delay line
 
 * **Exact discretisation.**  Each linear block is discretised exactly with a first-order hold
   on its inputs (matrix exponential of the augmented matrix, ``scipy.linalg.expm`` on stacked
@@ -19,7 +19,8 @@ Structure of one integration step k → k+1 (fixed step dt, every run of the bat
   the plant sees the difference δ = β − β_act through its own input (first-order hold).
 * **Sampled controller** (``controller.sample_s``): the difference equations of
   :mod:`gcs_core.digital` (:mod:`.sampled`: PI + rate with the project's integrator form, the
-  notch discretised by the project's method, gains and notch per tick), run at the ticks only;
+  filter chain's sections discretised by the project's methods, gains and sections per tick), run
+  at the ticks only;
   the command is held, so it enters the delay line as a staircase.  dt divides the period and,
   when it can, the delay τ_c + τ_a (compute plus actuator delay; else it is rounded to dt, with a
   warning).  The continuous anti-alias filters of ``controller.anti_alias`` are P-block states.
@@ -52,7 +53,7 @@ from ..digital.controller import SampledGains, gains_at_samples
 from ..limits import check_simulation
 from ..errors import InputError
 from ..model.loop import build_loop_model
-from ..model.statespace import plant_statespace
+from ..model.statespace import filter_statespace, plant_statespace
 from .disturbance import disturbance_moment, trim_nozzle
 from .expm import expm_stacked
 from .faults import fault_plan
@@ -73,7 +74,7 @@ SIGNALS = {
     "theta": "rad, true attitude θ",
     "theta_meas": "rad, attitude-sensor reading fed to the controller (bending and faults included)",
     "rate_meas": "rad/s, rate-gyro reading fed to the controller",
-    "command": "rad, controller + notch output u_c (actuator command before the delay)",
+    "command": "rad, controller + filter-chain output u_c (actuator command before the delay)",
     "nozzle": "rad, nozzle deflection β (after the limits, dead zone and backlash)",
     "alpha_total": "rad, angle of attack including the wind (α + α_w)",
     "alpha_wind": "rad, wind angle of attack α_w = V_w/U",
@@ -337,13 +338,25 @@ def _p_block(model, act_omega, act_zeta, gyro, has_act, dt, anti_alias=None):
     return _Blocks(Phi, G0, G1, C, A, B)
 
 
-def _c_continuous(KP, KI, KD, on, notch):
-    """Controller + notch (A, B, Cc, Dc) stacked over the instants, inputs [θref, θ_m, ω_m]:
-    y_c = KP(θref − θ_m) + KI ξ − KD ω_m, ξ̇ = on·(θref − θ_m); u_c = notch(y_c) = y_c + Cn·n."""
+def chain_statespace(model):
+    """The filter chain of a :class:`~gcs_core.model.LoopModel` (n instants, sections in series in
+    list order) as stacked (A (n, nf, nf), B (n, nf), C (n, nf), D (n,)), nf = Σ section orders,
+    from :func:`gcs_core.model.statespace.filter_statespace`; None without filters."""
+    if not model.has_filters:
+        return None
+    ss = filter_statespace(model)
+    return ss.A, ss.B[:, :, 0], ss.C[:, 0, :], ss.D[:, 0, 0]
+
+
+def _c_continuous(KP, KI, KD, on, chain_ss):
+    """Controller + filter chain (A, B, Cc, Dc) stacked over the instants, inputs [θref, θ_m, ω_m],
+    states [ξ, chain states]: y_c = KP(θref − θ_m) + KI ξ − KD ω_m, ξ̇ = on·(θref − θ_m);
+    u_c = F(y_c) with the chain F = (Af, Bf, Cf, Df) of :func:`chain_statespace` (None: u_c = y_c).
+    So ẋ_f = Af x_f + Bf y_c and u_c = Cf x_f + Df y_c."""
     KP, KI, KD = (np.asarray(v, float) for v in (KP, KI, KD))
     n = KP.size
-    nn = 2 if notch is not None else 0
-    nc = 1 + nn
+    nf = 0 if chain_ss is None else chain_ss[0].shape[-1]
+    nc = 1 + nf
     A = np.zeros((n, nc, nc))
     B = np.zeros((n, nc, 3))
     Cc = np.zeros((n, nc))
@@ -352,21 +365,22 @@ def _c_continuous(KP, KI, KD, on, notch):
     B[:, 0, 0] = onf
     B[:, 0, 1] = -onf
     Cc[:, 0] = KI
-    if nn:
-        w, zz, zp = (np.asarray(v, float) for v in notch)
-        A[:, 1, 2] = 1.0
-        A[:, 2, 1] = -w**2
-        A[:, 2, 2] = -2.0 * zp * w
-        A[:, 2, 0] = KI  # notch input y_c includes KI ξ
-        B[:, 2, :] = Dc
-        Cc[:, 2] = 2.0 * (zz - zp) * w
+    if nf:
+        Af, Bf, Cf, Df = chain_ss
+        A[:, 1:, 1:] = Af
+        A[:, 1:, 0] = KI[:, None] * Bf  # the chain's input y_c includes KI ξ
+        B[:, 1:, :] = Bf[:, :, None] * Dc[:, None, :]
+        Cc[:, 0] = Df * KI
+        Cc[:, 1:] = Cf
+        Dc = Df[:, None] * Dc
     return A, B, Cc, Dc
 
 
 @dataclass(frozen=True)
 class _CUnits:
     """Unit matrices of the discrete C block per segment (``kernel.advance``): ``Phi0`` (n, nc, nc),
-    ``U`` (n, 7, nc), ``Cn`` (n, nc), ``xi`` (2,)."""
+    ``U`` (n, 7, nc), ``Cn`` (n, nc) (``Cn[:, 0]`` the chain's feedthrough Df, ``Cn[:, 1:]`` its
+    output row Cf), ``xi`` (2,)."""
 
     Phi0: np.ndarray
     U: np.ndarray
@@ -374,34 +388,38 @@ class _CUnits:
     xi: np.ndarray
 
 
-def _c_units(notch, n, h) -> _CUnits:
-    """The continuous C block's discrete matrices as functions of the gains, for n segments (notch
-    (ω, ζz, ζp) arrays of n, or None), step ``h`` [s], first-order hold on the sensor readings.
-    (A sampled controller is not this block: it runs the difference equations of
-    :mod:`gcs_core.digital`, :mod:`.sampled`.)
+def _c_units(chain_ss, n, h) -> _CUnits:
+    """The continuous C block's discrete matrices as functions of the gains, for n segments (the
+    chain (Af, Bf, Cf, Df) of :func:`chain_statespace` at n instants, or None), step ``h`` [s],
+    first-order hold on the sensor readings.  (A sampled controller is not this block: it runs the
+    difference equations of :mod:`gcs_core.digital`, :mod:`.sampled`.)
 
-    The block is ξ → notch in series and its inputs enter through e = θref − θ_m and ω_m only,
+    The block is ξ → chain in series and its inputs enter through e = θref − θ_m and ω_m only,
     so its exact discretisation is linear in the gains: Φ = Φ0 + KI·Φ_I (Φ_I couples ξ into the
-    notch) and G = on·G_on + KP·G_P + KD·G_D + KI·G_I (G_I: the ξ ramp seen by the notch through
-    KI).  Two discretisations give them, with the inputs (e → ξ, e → notch, −ω_m → notch): one at
+    chain) and G = on·G_on + KP·G_P + KD·G_D + KI·G_I (G_I: the ξ ramp seen by the chain through
+    KI).  Two discretisations give them, with the inputs (e → ξ, e → chain, −ω_m → chain): one at
     KI = 0 (Φ0, G_on, G_P, G_D) and one at KI = 1 (Φ0 + Φ_I, G_on + G_I); the kernel combines
-    them with the gains of each step."""
+    them with the gains of each step, and the output u_c = Df·(KI ξ + KP e − KD ω_m) + Cf·x_f."""
     KI = np.repeat([0.0, 1.0], n)
-    nt = None if notch is None else tuple(np.tile(np.asarray(v, float), 2) for v in notch)
-    A, _, Cc, _ = _c_continuous(np.zeros(2 * n), KI, np.zeros(2 * n), np.ones(2 * n), nt)
+    ct = None if chain_ss is None else tuple(np.concatenate([a, a]) for a in chain_ss)
+    A, _, _, _ = _c_continuous(np.zeros(2 * n), KI, np.zeros(2 * n), np.ones(2 * n), ct)
     nc = A.shape[-1]
     B = np.zeros((2 * n, nc, 3))
     B[:, 0, 0] = 1.0
+    Cn = np.zeros((n, nc))
+    Cn[:, 0] = 1.0
     if nc > 1:
-        B[:n, 2, 1] = 1.0
-        B[:n, 2, 2] = -1.0
+        Af, Bf, Cf, Df = chain_ss
+        B[:n, 1:, 1] = Bf
+        B[:n, 1:, 2] = -Bf
+        Cn[:, 0], Cn[:, 1:] = Df, Cf
     Phi, G0, G1 = foh_discretize(A, B, h)
-    Phi, G0, G1, Cc = (a.reshape((2, n) + a.shape[1:]) for a in (Phi, G0, G1, Cc))
+    Phi, G0, G1 = (a.reshape((2, n) + a.shape[1:]) for a in (Phi, G0, G1))
     U = np.stack([Phi[1, :, :, 0] - Phi[0, :, :, 0], G0[0, :, :, 1], G1[0, :, :, 1],
                   G0[1, :, :, 0] - G0[0, :, :, 0], G1[1, :, :, 0] - G1[0, :, :, 0],
                   G0[0, :, :, 2], G1[0, :, :, 2]], axis=1)
     xi = np.array([G0[0, 0, 0, 0], G1[0, 0, 0, 0]])
-    return _CUnits(Phi[0].copy(), U, Cc[0].copy(), xi)
+    return _CUnits(Phi[0].copy(), U, Cn, xi)
 
 
 def scheduled_gains(design_result, t_flight) -> SampledGains:
@@ -593,7 +611,7 @@ def _kernel_loop(loop: StepLoop):
     for key, name in ((kernel.F_LIM, "lim"), (kernel.F_RATE_LIM, "rate_lim"), (kernel.F_RATE_DT, "rate_dt"),
                       (kernel.F_BACKLASH, "backlash"), (kernel.F_DEAD, "dead"), (kernel.F_THETA_DIV, "theta_div")):
         fopt[key] = float(opt[name])
-    dgain, dsec = _kernel_digital(loop.digital, fopt)
+    dgain, dsec, dord = _kernel_digital(loop.digital, fopt)
     iopt[kernel.I_HAS_WIND] = loop.alpha_w is not None
     iopt[kernel.I_HAS_DIST] = loop.dist is not None
     iopt[kernel.I_HAS_TRIM] = loop.trim is not None
@@ -655,7 +673,7 @@ def _kernel_loop(loop: StepLoop):
             loop.progress(k0 / n_steps)
         iopt[kernel.I_BLEND_EVERY] = int(loop.blend_every[j])
         kernel.advance_batch(n_runs, int(k0), int(k1), *arrays, cPhi0[jc], cU[jc], cCn[jc], dcPhi0[jc], dcU[jc],
-                             dcCn[jc], xi, dgain, dsec, gains, theta_ref, t, aw, dist, trim, n_dk, f_dk, bias,
+                             dcCn[jc], xi, dgain, dsec, dord, gains, theta_ref, t, aw, dist, trim, n_dk, f_dk, bias,
                              add["attitude"], add["rate_gyro"], sc["attitude"], sc["rate_gyro"], iopt, fopt, x, xc,
                              meas0, ring, sv, iv, *loop.rec)
     diverged = iv[:, kernel.V_DIVERGED] != 0
@@ -666,21 +684,21 @@ def _kernel_loop(loop: StepLoop):
 
 def _kernel_digital(ctrl, fopt):
     """The sampled controller's coefficients as the kernel reads them: (n_ticks, 4) rows
-    (KP, KI, KD, on) and (n_ticks, n_sections, 5) rows (β0, β1, β2, α1, α2); the period and the
-    integrator's c go to ``fopt``.  Dummies for a continuous controller."""
+    (KP, KI, KD, on), (n_ticks, n_sections, 5) rows (β0, β1, β2, α1, α2) and (n_sections,) the
+    sections' orders (1 or 2); the period and the integrator's c go to ``fopt``.  Dummies for a
+    continuous controller."""
     from . import kernel
 
     if ctrl is None:
-        return np.zeros((1, 4)), np.zeros((1, 0, 5))
-    if any(sec.order != 2 for sec in ctrl.sections):
-        raise ValueError("the simulator's kernel runs second-order controller sections only")
+        return np.zeros((1, 4)), np.zeros((1, 0, 5)), np.zeros(0, dtype=np.int64)
     fopt[kernel.F_TS] = ctrl.sample_s
     fopt[kernel.F_C_INT] = ctrl.feedthrough
     dgain = np.stack([ctrl.KP, ctrl.KI, ctrl.KD, ctrl.integrator_on.astype(float)], axis=1)
     dsec = np.zeros((ctrl.n, len(ctrl.sections), 5))
     for q, sec in enumerate(ctrl.sections):
         dsec[:, q, :3], dsec[:, q, 3:] = sec.beta, sec.alpha
-    return _c64(dgain), _c64(dsec)
+    dord = np.array([sec.order for sec in ctrl.sections], dtype=np.int64)
+    return _c64(dgain), _c64(dsec), _c64(dord, np.int64)
 
 
 def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None, *,
@@ -771,10 +789,8 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
     cu = ctrl = None
     if sampled:  # the difference equations of gcs_core.digital, one row per tick (.sampled)
         ctrl = sampled_controller(design_result, spec, tf_steps[::m_tick])
-    else:  # the notch of the loop model (constant, database columns or tracking the nominal bending mode)
-        notch = ((model0.notch_omega, model0.notch_zeta_zero, model0.notch_zeta_pole)
-                 if model0.has_notch else None)
-        cu2 = _c_units(notch, 2 * n_seg, dt)
+    else:  # the filter chain of the loop model (the flight software's rule, nominal time)
+        cu2 = _c_units(chain_statespace(model0), 2 * n_seg, dt)
         cu = tuple(_CUnits(cu2.Phi0[sl], cu2.U[sl], cu2.Cn[sl], cu2.xi)
                    for sl in (slice(0, n_seg), slice(n_seg, 2 * n_seg)))
 
@@ -850,7 +866,7 @@ def simulate_batch(design_result, scenario: Scenario, runs: RunSet | None = None
         xc, u_c = ctrl.step(ctrl.initial_state(n_runs), u0, 0)
     else:
         xc = np.zeros((n_runs, cu[0].Phi0.shape[-1]))
-        u_c = gains[0, 0] * theta_ref[0] + np.zeros(n_runs)
+        u_c = cu[0].Cn[seg_of_step[0], 0] * (gains[0, 0] * theta_ref[0]) + np.zeros(n_runs)  # Df·KP·θref
     rec["theta_ref"][:] = theta_ref[rec_idx][None, :]
     if alpha_w is not None:
         rec["alpha_wind"][:] = np.broadcast_to(alpha_w[:, rec_idx], (n_runs, n_rec))

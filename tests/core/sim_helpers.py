@@ -13,7 +13,7 @@ from gcs_core.simulation import parse_scenario, simulate_batch
 from gcs_core.simulation.simulator import scheduled_gains
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_projects"
-RIGID_IDEAL = {"actuator": None, "sensors": {"rate_gyro": None}, "notch": None,
+RIGID_IDEAL = {"actuator": None, "sensors": {"rate_gyro": None}, "filters": [],
                "analysis": {"plant": "simplified", "bending_modes": False}}
 
 

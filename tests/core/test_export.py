@@ -25,13 +25,34 @@ from gcs_core.export.cheader import c_string  # noqa: E402
 from gcs_core.model import loop_model_from_design, open_loop_statespace  # noqa: E402
 
 NASTY_NAME = 'VLS "pitch" \\ */ ??= é\nline2'
-NOTCH = {"omega_rad_s": 30.0, "zeta_zero": 0.02, "zeta_pole": 0.5}
+NOTCH = {"type": "notch", "name": "notch", "omega_rad_s": 30.0, "zeta_zero": 0.02, "zeta_pole": 0.5}
+LEAD = {"type": "lead_lag", "name": "lead", "omega_zero_rad_s": 3.0, "omega_pole_rad_s": 12.0}
+CHAIN = [NOTCH, LEAD]
+
+
+def _h(sec, w):
+    """H(jω) of a section from its parameters (the closed forms of docs/project-format.md)."""
+    s = 1j * np.asarray(w, float)
+    if sec["type"] == "notch":
+        o, zz, zp = sec["omega_rad_s"], sec["zeta_zero"], sec["zeta_pole"]
+        return (s * s + 2 * zz * o * s + o * o) / (s * s + 2 * zp * o * s + o * o)
+    return (1 + s / sec["omega_zero_rad_s"]) / (1 + s / sec["omega_pole_rad_s"])
+
+
+def _h_coef(cols, name, w, i=0):
+    """H(jω) of the exported coefficients <name>_b2 … _a0 at row i."""
+    s = 1j * np.asarray(w, float)
+    b2, b1, b0, a2, a1, a0 = (float(np.ravel(cols[f"{name}_{c}"])[i]) for c in ("b2", "b1", "b0", "a2", "a1", "a0"))
+    return (b2 * s * s + b1 * s + b0) / (a2 * s * s + a1 * s + a0)
+
+
+W_TEST = np.array([0.3, 3.0, 12.0, 29.0, 30.0, 31.0, 200.0])
 
 
 @pytest.fixture(scope="module")
 def case(tmp_path_factory):
     folder = tmp_path_factory.mktemp("export")
-    path = write_project(folder, overrides={"name": NASTY_NAME, "notch": NOTCH,
+    path = write_project(folder, overrides={"name": NASTY_NAME, "filters": CHAIN,
                                             "events": [{"name": "burnout 1", "t_s": 60.0, "kind": "burnout"}]})
     design_result = design(load_project(path))
     out = folder / "out"
@@ -83,11 +104,15 @@ def test_csv_statespace_round_trip(case):
     assert list(a["col_name"].iloc[:len(ss.states)]) == list(ss.states)
 
 
-def test_csv_notch_is_the_project_notch(case):
-    df = _read_csv(case["out"] / CSV_FILES["notch"])
+def test_csv_filters_are_the_project_chain(case):
+    """filters.csv: every section's continuous coefficients at every schedule instant, whose
+    H(jω) is the section's closed form from the project's parameters."""
+    df = _read_csv(case["out"] / CSV_FILES["filters"])
     np.testing.assert_array_equal(df["t_s"].to_numpy(), case["design_result"].gains.t_s)
-    for k, v in NOTCH.items():
-        assert np.all(df[k].to_numpy() == v)
+    assert list(df.columns) == ["t_s"] + [f"{s['name']}_{c}" for s in CHAIN for c in ("b2", "b1", "b0", "a2", "a1", "a0")]
+    for sec in CHAIN:
+        for i in (0, len(df) - 1):
+            np.testing.assert_allclose(_h_coef(df, sec["name"], W_TEST, i), _h(sec, W_TEST), rtol=1e-13)
 
 
 def test_json_round_trip(case):
@@ -100,7 +125,10 @@ def test_json_round_trip(case):
         np.testing.assert_array_equal(np.array(d["statespace"][m]), getattr(ss, m))
     assert d["statespace"]["states"] == list(ss.states)
     np.testing.assert_array_equal(np.array(d["coefficients"]["M_alpha"]), design_result.coefficients["M_alpha"])
-    assert d["notch"]["omega_rad_s"][0] == NOTCH["omega_rad_s"]
+    assert [s["name"] for s in d["filters"]["sections"]] == ["notch", "lead"]
+    assert [(s["type"], s["order"]) for s in d["filters"]["sections"]] == [("notch", 2), ("lead_lag", 1)]
+    for sec in CHAIN:
+        np.testing.assert_allclose(_h_coef(d["filters"], sec["name"], W_TEST), _h(sec, W_TEST), rtol=1e-13)
     assert d["lq_design"]["KP"] == design_result.lq.KP
     assert d["events"] == [{"name": "burnout 1", "t_s": 60.0, "kind": "burnout"}]
 
@@ -124,8 +152,11 @@ def test_mat_round_trip(case):
     assert [str(x[0][0]) for x in s["states"]] == list(ss.states)
     c = m["coefficients"][0, 0]
     np.testing.assert_array_equal(c["M_beta"][:, 0], design_result.coefficients["M_beta"])
-    notch = m["notch"][0, 0]
-    assert notch["present"][0, 0] == 1.0 and np.all(notch["omega_rad_s"] == NOTCH["omega_rad_s"])
+    f = m["filters"][0, 0]
+    assert f["present"][0, 0] == 1.0 and [str(x[0][0]) for x in f["names"]] == ["notch", "lead"]
+    cols = {k: f[k][:, 0] for k in f.dtype.names if k.startswith(("notch_", "lead_"))}
+    for sec in CHAIN:
+        np.testing.assert_allclose(_h_coef(cols, sec["name"], W_TEST), _h(sec, W_TEST), rtol=1e-13)
     lq = m["lq"][0, 0]
     assert lq["KP"][0, 0] == design_result.lq.KP
     assert str(m["info"][0, 0]["project"][0]) == NASTY_NAME
@@ -146,7 +177,8 @@ int main(void)
                gcs_interp(gcs_db_t_s, gcs_db_M_alpha, GCS_DB_N, times[k]),
                (int)gcs_flag_at(gcs_t_s, gcs_integrator_on, GCS_N, times[k]));
     }
-    printf("%d %d %.17g\n", GCS_NX, GCS_HAS_NOTCH, gcs_ss_A[GCS_N / 2][GCS_NX - 1][0]);
+    printf("%d %d %.17g %.17g\n", GCS_NX, GCS_N_FILTERS, gcs_ss_A[GCS_N / 2][GCS_NX - 1][0],
+           gcs_filter_lead_den[GCS_N - 1][2] / gcs_filter_lead_den[GCS_N - 1][1]);
     return 0;
 }
 """
@@ -175,8 +207,9 @@ def test_c_header_compiles_and_interpolates(case, tmp_path, std):
     np.testing.assert_allclose(rows[:, 3], np.interp(times, db.t_s, db["M_alpha"]), rtol=1e-14)
     _, _, _, on = design_result.gains.at(times)
     np.testing.assert_array_equal(rows[:, 4].astype(bool), on)
-    nx, has_notch, a = lines[-1].split()
-    assert int(nx) == ss.nx and int(has_notch) == 1
+    nx, n_filters, a, lead_pole = lines[-1].split()
+    assert int(nx) == ss.nx and int(n_filters) == 2
+    assert float(lead_pole) == pytest.approx(LEAD["omega_pole_rad_s"], rel=1e-14)  # a0/a1 = ωp
     assert float(a) == ss.A[design_result.gains.t_s.size // 2, ss.nx - 1, 0]
 
 
@@ -198,13 +231,13 @@ def test_parse_formats_rejects(text):
         parse_formats(text)
 
 
-def test_no_notch_exports(tmp_path):
-    path = write_project(tmp_path, overrides={"notch": None})
+def test_no_filter_exports(tmp_path):
+    path = write_project(tmp_path, overrides={"filters": []})
     data = export_data(design(load_project(path)))
     written = write_exports(data, tmp_path / "out", formats=("csv", "c", "json"))
-    assert not (tmp_path / "out" / CSV_FILES["notch"]).exists()
-    assert "#define GCS_HAS_NOTCH 0" in (tmp_path / "out" / C_FILE).read_text()
-    assert json.loads((tmp_path / "out" / JSON_FILE).read_text())["notch"] is None
+    assert not (tmp_path / "out" / CSV_FILES["filters"]).exists()
+    assert "#define GCS_N_FILTERS 0" in (tmp_path / "out" / C_FILE).read_text()
+    assert json.loads((tmp_path / "out" / JSON_FILE).read_text())["filters"] is None
     assert set(written) == {"csv", "c", "json"}
 
 

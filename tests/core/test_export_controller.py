@@ -2,9 +2,9 @@
 exported difference equations and the exported C ``gcs_step()`` give the same commands.
 
 Oracles: the law written out here from the exported JSON alone (gains per sample by
-``numpy.interp`` of the exported rows and the window rule, the notch from its exported
-coefficients or its continuous parameters and the Tustin closed form, the Direct Form II
-transposed recurrences), and the C file compiled with ``cc -std=c99 -Wall -Wextra -Werror``,
+``numpy.interp`` of the exported rows and the window rule, each filter section from its exported
+coefficients or, when scheduled, its continuous parameters and the Tustin closed form, the Direct
+Form II transposed recurrences), and the C file compiled with ``cc -std=c99 -Wall -Wextra -Werror``,
 run on the sensor samples the simulator recorded."""
 
 from __future__ import annotations
@@ -22,25 +22,34 @@ from gcs_core.simulation import parse_scenario, simulate_batch
 
 pytestmark = pytest.mark.xdist_group("export_controller")
 
-NOTCH_24 = {"omega_rad_s": 24.0, "zeta_zero": 0.01, "zeta_pole": 0.5}
-NOTCH_TRACK = {"omega_rad_s": 20.0, "zeta_zero": 0.05, "zeta_pole": 0.5, "track_bending_mode": 1}
+NOTCH_24 = {"type": "notch", "omega_rad_s": 24.0, "zeta_zero": 0.01, "zeta_pole": 0.5}
+NOTCH_TRACK = {"type": "notch", "omega_rad_s": {"track_mode": 1, "ratio": 1.0, "fallback_rad_s": 20.0},
+               "zeta_zero": 0.05, "zeta_pole": 0.5}
+LEAD_TABLE = {"type": "lead_lag", "omega_zero_rad_s": {"table": {"t_s": [0.0, 4.6, 7.0], "values": [3.0, 4.0, 5.0]}},
+              "omega_pole_rad_s": 14.0}
+LOWPASS = {"type": "lowpass", "omega_rad_s": 60.0, "zeta": 0.7}
+LEAD = {"type": "lead_lag", "omega_zero_rad_s": 4.0, "omega_pole_rad_s": 12.0}
 
 CASES = {
     "constant notch, Tustin, compute delay 4 ms": {
-        "notch": NOTCH_24, "controller": {"sample_s": 0.02, "compute_delay_s": 0.004}},
+        "filters": [NOTCH_24], "controller": {"sample_s": 0.02, "compute_delay_s": 0.004}},
     "tracking notch, backward Euler, plain bilinear, anti-alias": {
-        "notch": NOTCH_TRACK, "controller": {"sample_s": 0.01, "integrator": "backward_euler",
-                                             "prewarp_rad_s": "none",
-                                             "anti_alias": {"rate_gyro": {"omega_rad_s": 150.0, "zeta": 0.7}}}},
+        "filters": [NOTCH_TRACK], "controller": {"sample_s": 0.01, "integrator": "backward_euler",
+                                                 "prewarp_rad_s": "none",
+                                                 "anti_alias": {"rate_gyro": {"omega_rad_s": 150.0, "zeta": 0.7}}}},
     "tracking notch prewarped at 18 rad/s, forward Euler": {
-        "notch": NOTCH_TRACK, "controller": {"sample_s": 0.02, "integrator": "forward_euler",
-                                             "prewarp_rad_s": 18.0, "compute_delay_s": 0.02}},
+        "filters": [NOTCH_TRACK], "controller": {"sample_s": 0.02, "integrator": "forward_euler",
+                                                 "prewarp_rad_s": 18.0, "compute_delay_s": 0.02}},
     "tracking notch, Tustin prewarped at its own frequency (the defaults)": {
-        "notch": NOTCH_TRACK, "controller": {"sample_s": 0.02}},
-    "no notch, Tustin": {"notch": None, "controller": {"sample_s": 0.01, "compute_delay_s": 0.01}},
+        "filters": [NOTCH_TRACK], "controller": {"sample_s": 0.02}},
+    "no filters, Tustin": {"filters": [], "controller": {"sample_s": 0.01, "compute_delay_s": 0.01}},
     "ZOH notch (constant), matched controller": {
-        "notch": NOTCH_24, "controller": {"sample_s": 0.02, "discretization": {"notch": "zoh",
-                                                                               "controller": "matched"}}},
+        "filters": [NOTCH_24], "controller": {"sample_s": 0.02, "discretization": {"notch": "zoh",
+                                                                                   "controller": "matched"}}},
+    "chain: tracking notch, lead-lag on a time table, low-pass (scheduled sections), Tustin": {
+        "filters": [NOTCH_TRACK, LEAD_TABLE, LOWPASS], "controller": {"sample_s": 0.01, "compute_delay_s": 0.003}},
+    "chain: constant notch, lead-lag, low-pass, filters by matched": {
+        "filters": [NOTCH_24, LEAD, LOWPASS], "controller": {"sample_s": 0.02, "discretization": {"filters": "matched"}}},
 }
 
 SCENARIO = {"name": "flight", "reference": {"type": "step", "amplitude_deg": 0.5, "start_s": 4.2},
@@ -79,36 +88,58 @@ def exported_law(dc, samples):
     t, r, th, w = samples.T
     rows = {k: np.asarray(v, float) for k, v in dc["rows"].items()}
     tt, T, c = rows["t_s"], dc["sample_s"], dc["integrator_c"]
+    n = t.size
     KP, KD = np.interp(t, tt, rows["KP"]), np.interp(t, tt, rows["KD"])
     on = rows["row_flag"][np.clip(np.searchsorted(tt, t, side="right") - 1, 0, tt.size - 1)] > 0
     for t0, t1 in dc["integrator_off_windows"]:
         on &= ~((t >= t0) & (t <= t1))
     on_rows = rows["integrator_on"] > 0
     KI = np.where(on, np.interp(t, tt[on_rows], rows["KI"][on_rows]), 0.0)
-    if "notch_b0" not in rows:  # no notch: the identity section
-        b = np.tile([1.0, 0.0, 0.0, 0.0, 0.0], (t.size, 1))
-    elif dc["notch_schedule"] is None:
-        b = np.stack([np.full(t.size, rows[f"notch_{k}"][0]) for k in ("b0", "b1", "b2", "a1", "a2")], axis=1)
-    else:  # Tustin of the interpolated notch: s = K (z - 1)/(z + 1)
-        sch = {k: np.asarray(v, float) for k, v in dc["notch_schedule"].items()}
-        wn, zz, zp = (np.interp(t, sch["t_s"], sch[k]) for k in ("omega_rad_s", "zeta_zero", "zeta_pole"))
-        pw = dc["prewarp_rad_s"]["notch"]
-        K = {"centre": wn / np.tan(wn * T / 2), "none": np.full(t.size, 2 / T)}.get(pw) if isinstance(pw, str) \
-            else np.full(t.size, pw / np.tan(pw * T / 2))
-        den = K**2 + 2 * zp * wn * K + wn**2
-        b = np.stack([(K**2 + 2 * zz * wn * K + wn**2) / den, 2 * (wn**2 - K**2) / den,
-                      (K**2 - 2 * zz * wn * K + wn**2) / den, 2 * (wn**2 - K**2) / den,
-                      (K**2 - 2 * zp * wn * K + wn**2) / den], axis=1)
-    s = w1 = w2 = 0.0
-    out = np.empty(t.size)
-    for k in range(t.size):
+    sections = []  # (coefficients (n, 5) per sample, order)
+    for sec in dc["sections"]:
+        name = sec["name"]
+        if not sec["scheduled"]:
+            b = np.stack([np.full(n, rows[f"{name}_{k}"][0]) for k in ("b0", "b1", "b2", "a1", "a2")], axis=1)
+        else:  # Tustin s = K (z - 1)/(z + 1) of the section with its interpolated parameters
+            sch = {k: np.asarray(v, float) for k, v in dc["filter_schedule"].items()}
+            p = {k[len(name) + 1:]: np.interp(t, sch["t_s"], v) for k, v in sch.items() if k.startswith(name + "_")}
+            one, zero = np.ones(n), np.zeros(n)
+            if sec["type"] == "notch":
+                wn = p["omega_rad_s"]
+                num, den, wc = [one, 2 * p["zeta_zero"] * wn, wn**2], [one, 2 * p["zeta_pole"] * wn, wn**2], wn
+            elif sec["type"] == "lowpass":
+                wn = p["omega_rad_s"]
+                num, den, wc = [zero, zero, wn**2], [one, 2 * p["zeta"] * wn, wn**2], wn
+            else:  # lead-lag (1 + s/ωz)/(1 + s/ωp)
+                num, den = [zero, 1 / p["omega_zero_rad_s"], one], [zero, 1 / p["omega_pole_rad_s"], one]
+                wc = p["omega_pole_rad_s"]
+            pw = sec["prewarp_rad_s"]
+            K = {"centre": wc / np.tan(wc * T / 2), "none": np.full(n, 2 / T)}.get(pw) if isinstance(pw, str) \
+                else np.full(n, pw / np.tan(pw * T / 2))
+            z = np.ones(n)  # (z + 1)^2 times each polynomial, z = K (z-1)/(z+1) substituted
+            poly = [[q[0] * K**2 + q[1] * K + q[2], 2 * (q[2] - q[0] * K**2), q[0] * K**2 - q[1] * K + q[2]]
+                    for q in (num, den)]
+            if sec["order"] == 1:  # (b1 K + b0, b0 - b1 K) / (a1 K + a0, a0 - a1 K)
+                poly = [[q[1] * K + q[2], q[2] - q[1] * K, 0 * z] for q in (num, den)]
+            d0 = poly[1][0]
+            b = np.stack([poly[0][0] / d0, poly[0][1] / d0, poly[0][2] / d0, poly[1][1] / d0, poly[1][2] / d0], axis=1)
+        sections.append((b, sec["order"]))
+    s = 0.0
+    state = [[0.0, 0.0] for _ in sections]
+    out = np.empty(n)
+    for k in range(n):
         e = r[k] - th[k]
         ei = e if on[k] else 0.0
         v = KP[k] * e + KI[k] * (s + c * T * ei) - KD[k] * w[k]
         s += T * ei
-        y = b[k, 0] * v + w1
-        w1, w2 = b[k, 1] * v - b[k, 3] * y + w2, b[k, 2] * v - b[k, 4] * y
-        out[k] = y
+        for (b, order), st in zip(sections, state):
+            y = b[k, 0] * v + st[0]
+            if order == 2:
+                st[0], st[1] = b[k, 1] * v - b[k, 3] * y + st[1], b[k, 2] * v - b[k, 4] * y
+            else:
+                st[0] = b[k, 1] * v - b[k, 3] * y
+            v = y
+        out[k] = v
     return out
 
 
@@ -121,9 +152,15 @@ def test_simulator_equals_the_exported_difference_equations(case):
     np.testing.assert_allclose(u, ref, rtol=0, atol=1e-12)
 
 
-def test_export_says_whether_the_notch_is_scheduled(case):
+def test_export_says_which_sections_are_scheduled(case):
+    """A tracking notch and a lead-lag on a time table are scheduled, constant sections are not;
+    the sections are listed in chain order with their block and method."""
     dc = case["exported"]
-    assert (dc["notch_schedule"] is not None) == ("tracking" in case["name"])
+    project = CASES[case["name"]]["filters"]
+    assert [s["type"] for s in dc["sections"]] == [s["type"] for s in project]
+    assert [s["scheduled"] for s in dc["sections"]] == [s in (NOTCH_TRACK, LEAD_TABLE) for s in project]
+    assert (dc["filter_schedule"] is not None) == any(s["scheduled"] for s in dc["sections"])
+    assert [s["block"] for s in dc["sections"]] == ["notch" if s["type"] == "notch" else "filters" for s in project]
     assert dc["rows"]["t_s"] == case["dr"].gains.t_s.tolist()
 
 
@@ -145,7 +182,8 @@ def test_csv_and_mat_hold_the_json_rows(case):
     rule = dict(pd.read_csv(out / DIGITAL_CSV_FILES["rule"]).itertuples(index=False))
     assert float(rule["sample_s"]) == dc["sample_s"] == mat.sample_s
     assert float(rule["integrator_c"]) == dc["integrator_c"] == mat.integrator_c
-    assert (out / DIGITAL_CSV_FILES["notch"]).exists() == (dc["notch_schedule"] is not None)
+    assert (out / DIGITAL_CSV_FILES["schedule"]).exists() == (dc["filter_schedule"] is not None)
+    assert (out / DIGITAL_CSV_FILES["sections"]).exists() == bool(dc["sections"])
 
 
 MAIN_C = r"""
@@ -202,7 +240,7 @@ def test_c_step_equals_the_simulator(case, real, tol):
 
 def test_continuous_project_exports_no_controller_step(synthetic_project, tmp_path):
     """Without controller.sample_s nothing of the digital controller is written."""
-    dr = design(load_project(synthetic_project({"notch": NOTCH_24})))
+    dr = design(load_project(synthetic_project({"filters": [NOTCH_24]})))
     written = write_exports(dr, tmp_path, formats=("json", "c", "csv"))
     names = {p.name for ps in written.values() for p in ps}
     assert not names & {"gcs_controller.h", "gcs_controller.c", "digital_controller.csv"}
@@ -213,7 +251,7 @@ def test_cli_c_type_float(synthetic_project, tmp_path):
     """``gcs export --format c --c-type float`` writes the float step next to the header."""
     from gcs_core.cli import main
 
-    path = synthetic_project({"notch": NOTCH_24, "controller": {"sample_s": 0.02}})
+    path = synthetic_project({"filters": [NOTCH_24], "controller": {"sample_s": 0.02}})
     assert main(["export", str(path), "--format", "c", "--c-type", "float", "--out", str(tmp_path / "o")]) == 0
     assert "typedef float gcs_real;" in (tmp_path / "o" / "gcs_controller.h").read_text()
     assert (tmp_path / "o" / "gcs_gains.h").exists()
@@ -224,7 +262,7 @@ def test_scheduled_zoh_notch_is_not_written_in_c(synthetic_project, tmp_path):
     ZOH is a one-line error naming the key for the C format, and exported with its rule in JSON."""
     from gcs_core.errors import InputError
 
-    dr = design(load_project(synthetic_project({"notch": NOTCH_TRACK, "controller": {
+    dr = design(load_project(synthetic_project({"filters": [NOTCH_TRACK], "controller": {
         "sample_s": 0.02, "discretization": {"notch": "zoh"}}})))
     with pytest.raises(InputError, match="controller.discretization") as err:
         write_exports(dr, tmp_path / "c", formats=("c",))
@@ -232,4 +270,4 @@ def test_scheduled_zoh_notch_is_not_written_in_c(synthetic_project, tmp_path):
     assert not (tmp_path / "c" / "gcs_gains.h").exists()  # nothing of the C set is written
     write_exports(dr, tmp_path / "j", formats=("json",))
     dc = json.loads((tmp_path / "j" / "gcs_export.json").read_text())["digital_controller"]
-    assert dc["discretization"]["notch"] == "zoh" and dc["notch_schedule"] is not None
+    assert dc["discretization"]["notch"] == "zoh" and dc["filter_schedule"] is not None

@@ -22,7 +22,8 @@ FLIGHT = {"name": "flight", "reference": {"type": "ramp", "rate_deg_s": 0.05, "a
 
 @pytest.mark.parametrize("case, overrides, n_modes, seed", [
     ("nominal", {}, 1, None),
-    ("two modes + notch", {"notch": {"omega_rad_s": 22.0, "zeta_zero": 0.05, "zeta_pole": 0.5}}, 2, 3),
+    ("two modes + notch", {"filters": [{"type": "notch", "omega_rad_s": 22.0, "zeta_zero": 0.05, "zeta_pole": 0.5}]},
+     2, 3),
     ("sampled controller", {"controller": {"sample_s": 0.01}, "sensors": {"rate_gyro": None}}, 1, 7),
     ("simplified plant, ideal actuator", {"analysis": {"plant": "simplified", "bending_modes": False},
                                           "actuator": None}, 0, 11),

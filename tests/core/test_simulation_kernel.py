@@ -31,6 +31,11 @@ FAULTS = [{"sensor": "attitude", "kind": "scale", "value": 0.1, "from_s": 0.2},
           {"sensor": "rate_gyro", "kind": "stuck", "from_s": 0.5}]
 
 
+CHAIN = [{"type": "notch", "omega_rad_s": 24.0, "zeta_zero": 0.02, "zeta_pole": 0.5},
+         {"type": "lead_lag", "omega_zero_rad_s": 4.0, "omega_pole_rad_s": 12.0},
+         {"type": "lowpass", "omega_rad_s": 40.0, "zeta": 0.6}]
+
+
 def _scenario(ref_deg=0.5, wind=None, faults=None, duration=0.8, dt=0.002, t_frozen=55.0):
     sc = {"name": "k", "reference": {"type": "step", "amplitude_deg": ref_deg, "start_s": 0.05},
           "frozen_time_s": t_frozen, "duration_s": duration, "dt_s": dt}
@@ -50,11 +55,15 @@ CASES = [
     ("sampled controller, per-run delay", {"controller": {"sample_s": 0.01}}, dict(wind=GUST),
      dict(actuator_delay_scale=[1.0, 1.5]), {}),
     ("sampled controller: notch, compute delay, anti-alias, 8 runs",
-     {"notch": {"omega_rad_s": 24.0, "zeta_zero": 0.01, "zeta_pole": 0.5},
+     {"filters": [{"type": "notch", "omega_rad_s": 24.0, "zeta_zero": 0.01, "zeta_pole": 0.5}],
       "controller": {"sample_s": 0.02, "compute_delay_s": 0.005,
                      "anti_alias": {"rate_gyro": {"omega_rad_s": 90.0, "zeta": 0.7},
                                     "attitude": {"omega_rad_s": 60.0}}}},
      dict(wind=GUST, faults=FAULTS), dict(gust_scale=np.linspace(0.2, 1.0, 8), gyro_bias=np.linspace(0, 1e-3, 8)), {}),
+    ("continuous chain: notch, lead-lag, low-pass", {"filters": CHAIN}, dict(wind=GUST, faults=FAULTS),
+     dict(gust_scale=[1.0, 0.4]), {}),
+    ("sampled chain: notch, lead-lag (first order), low-pass", {"filters": CHAIN, "controller": {"sample_s": 0.01}},
+     dict(wind=GUST), dict(gust_scale=[1.0, 0.4]), {}),
     ("sensor faults and biases", {}, dict(faults=FAULTS),
      dict(fault_scale=[1.0, 2.0], seed=[3, 4], gyro_bias=[0.0, 1e-3], attitude_bias=[2e-4, 0.0]), {}),
     ("ideal actuator, rigid", RIGID_IDEAL, dict(ref_deg=5.0, wind=GUST), dict(gust_scale=[1.0, 0.1]), {}),

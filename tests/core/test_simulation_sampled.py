@@ -14,7 +14,7 @@ from gcs_core import design, load_project
 from gcs_core.simulation import parse_scenario, simulate_batch
 from gcs_core.simulation.sampled import digital_spec, sampled_controller
 
-NOTCH = {"omega_rad_s": 24.0, "zeta_zero": 0.01, "zeta_pole": 0.5}
+NOTCH = {"type": "notch", "omega_rad_s": 24.0, "zeta_zero": 0.01, "zeta_pole": 0.5}
 T = 0.02
 DEPTH_DB = 20 * np.log10(0.01 / 0.5)  # −33.98 dB
 
@@ -27,7 +27,7 @@ def _amplitude(t, y, w):
 
 
 def _design(synthetic_project, notch_method):
-    return design(load_project(synthetic_project({"notch": NOTCH, "controller": {
+    return design(load_project(synthetic_project({"filters": [NOTCH], "controller": {
         "sample_s": T, "discretization": {"notch": notch_method}}})))
 
 
@@ -144,8 +144,8 @@ def test_sampled_notch_and_gains_stay_on_nominal_time(synthetic_project, monkeyp
     seen = []
     real = simulator.sampled_controller
     monkeypatch.setattr(simulator, "sampled_controller", lambda *a: seen.append(real(*a)) or seen[-1])
-    dr = design(load_project(synthetic_project({"notch": {"omega_rad_s": 20.0, "zeta_zero": 0.05, "zeta_pole": 0.5,
-                                                          "track_bending_mode": 1},
+    notch = {"type": "notch", "omega_rad_s": {"track_mode": 1, "ratio": 1.0}, "zeta_zero": 0.05, "zeta_pole": 0.5}
+    dr = design(load_project(synthetic_project({"filters": [notch],
                                                 "controller": {"sample_s": T}})))
     sc = parse_scenario({"name": "f", "reference": {"type": "step", "amplitude_deg": 0.1, "start_s": 0.1},
                          "frozen_time_s": 80.0, "duration_s": 0.2})

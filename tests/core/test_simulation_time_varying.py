@@ -189,6 +189,12 @@ def test_time_shift_moves_the_plant_not_the_gains(synthetic_project):
 
 
 # ---- the compiled kernel with interpolated matrices ------------------------------------------
+NOTCH_TRACK = {"type": "notch", "omega_rad_s": {"track_mode": 1, "ratio": 1.0, "fallback_rad_s": 20.0},
+               "zeta_zero": 0.05, "zeta_pole": 0.5}
+LEAD_TABLE = {"type": "lead_lag", "omega_zero_rad_s": {"table": {"t_s": [0.0, 5.0, 100.0], "values": [3.0, 5.0, 6.0]}},
+              "omega_pole_rad_s": 15.0}
+LOWPASS = {"type": "lowpass", "omega_rad_s": 45.0, "zeta": 0.7}
+
 def _columns():
     cols = coefficient_columns(n_modes=2, seed=None)
     cols["thrust_n"] = 4.0e5 + 2.0e3 * cols["t_s"]
@@ -197,9 +203,12 @@ def _columns():
 
 
 @pytest.mark.parametrize("case, overrides, runs_kw", [
-    ("continuous, notch tracking mode 1", {"notch": {"omega_rad_s": 20.0, "zeta_zero": 0.05, "zeta_pole": 0.5,
-                                                     "track_bending_mode": 1}}, {}),
+    ("continuous, notch tracking mode 1", {"filters": [NOTCH_TRACK]}, {}),
+    ("continuous chain: tracking notch, lead-lag on a time table, low-pass",
+     {"filters": [NOTCH_TRACK, LEAD_TABLE, LOWPASS]}, {}),
     ("sampled controller", {"controller": {"sample_s": 0.01}}, {}),
+    ("sampled chain: tracking notch, lead-lag on a time table, low-pass",
+     {"filters": [NOTCH_TRACK, LEAD_TABLE, LOWPASS], "controller": {"sample_s": 0.01}}, {}),
     ("dispersed plant, 8 runs", {}, dict(M_alpha_scale=np.linspace(0.8, 1.2, 8), time_shift_s=np.linspace(-1, 1, 8))),
 ])
 def test_kernel_equals_reference_with_interpolated_matrices(synthetic_project, case, overrides, runs_kw):
