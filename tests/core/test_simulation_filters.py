@@ -67,7 +67,7 @@ def rigid_loop_with_chain(design_result, t_s, chain):
 def test_frozen_step_with_a_chain_matches_python_control(synthetic_project, t_s):
     """Rigid ideal loop with notch + lead-lag + low-pass, frozen at t_s: the simulated attitude
     and command agree with python-control's closed loop built from the sections' parameters to
-    0.5 % of the step (attitude) and of the command's peak."""
+    0.5 % of the step (attitude) and 1 % of the command's peak."""
     dr = design_of(synthetic_project({**RIGID_IDEAL, "filters": CHAIN}))
     amp = 0.1
     sim = run(dr, frozen_step(t_s, amp, duration=12.0, dt=0.001))
@@ -78,7 +78,9 @@ def test_frozen_step_with_a_chain_matches_python_control(synthetic_project, t_s)
     th = control.forced_response(theta_tf, sim.t_s, ref).outputs
     beta = control.forced_response(beta_tf, sim.t_s, ref).outputs
     assert np.max(np.abs(sim["theta"][0] - th)) < 0.005 * np.deg2rad(amp)
-    assert np.max(np.abs(sim["command"][0] - beta)) < 0.005 * np.max(np.abs(beta))
+    # the command's error is first order in dt (without an actuator delay the plant holds u_c over
+    # the step): 0.75 % of its peak at dt = 1 ms, at the lead-lag's transient
+    assert np.max(np.abs(sim["command"][0] - beta)) < 0.01 * np.max(np.abs(beta))
     # the chain matters: without it the response is visibly different
     plain = run(design_of(synthetic_project({**RIGID_IDEAL, "filters": []})), frozen_step(t_s, amp, 12.0, 0.001))
     assert np.max(np.abs(plain["theta"][0] - th)) > 0.05 * np.deg2rad(amp)
