@@ -30,7 +30,7 @@ from ..errors import InputError
 from ..tables import did_you_mean
 
 __all__ = ["SECTION_TYPES", "SECTION_PARAMETERS", "FREQUENCY_PARAMETERS", "ParameterSpec", "SectionSpec",
-           "parse_filters", "column_suffix", "CENTRE_PARAMETER", "notch_to_section", "NAME_PATTERN"]
+           "parse_filters", "column_suffix", "notch_to_section", "NAME_PATTERN"]
 
 #: Section types, in the order of ``docs/project-format.md``.
 SECTION_TYPES = ("notch", "lowpass", "lead_lag", "biquad")
@@ -43,9 +43,6 @@ SECTION_PARAMETERS = {
 }
 #: Parameters that are frequencies [rad/s]: they may track a bending mode, and are tuned on a log scale.
 FREQUENCY_PARAMETERS = ("omega_rad_s", "omega_zero_rad_s", "omega_pole_rad_s")
-#: The parameter that holds each type's centre frequency (``FilterChain.centre_rad_s``): the key a
-#: "centre frequency at or above Nyquist" error names.
-CENTRE_PARAMETER = {"notch": "omega_rad_s", "lowpass": "omega_rad_s", "lead_lag": "omega_pole_rad_s", "biquad": "den"}
 #: A section name (also the prefix of its database columns).
 NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 

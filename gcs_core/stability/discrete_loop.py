@@ -29,8 +29,8 @@ from .. import threads
 from ..digital import (DigitalController, DigitalControllerSpec, DiscreteStackedSS, ZOHDelayParts,
                        anti_alias_statespace, augmented_zoh_statespace, build_digital_controller, dseries,
                        zoh_delay_parts)
+from ..digital.controller import chain_arguments
 from ..model import LoopModel, StackedSS
-from ..project.filters import CENTRE_PARAMETER
 from ..model.statespace import _second_order_ss, _select_io, plant_statespace, series
 from . import discrete_kernels
 
@@ -185,12 +185,8 @@ def discrete_loop(model: LoopModel, spec: DigitalControllerSpec) -> DiscreteLoop
     plant = sampler_plant(model, spec)
     delay = float(spec.compute_delay_s + model.delay)
     parts = zoh_delay_parts(plant.A, plant.B, spec.sample_s, delay)
-    chain = model.filters if model.has_filters else None
-    sections = chain.continuous_sections() if chain is not None else ()
-    keys = [f"key '{chain.keys[k]}.{CENTRE_PARAMETER[typ]}'" for k, typ in enumerate(chain.types)] if chain else None
-    blocks = [("notch" if typ == "notch" else "filters") for typ in chain.types] if chain else None
-    ctl = build_digital_controller(spec, model.KP, model.KI, model.KD, model.integrator_on, filters=sections,
-                                   t_s=model.t_s, filter_keys=keys, filter_blocks=blocks)
+    ctl = build_digital_controller(spec, model.KP, model.KI, model.KD, model.integrator_on, t_s=model.t_s,
+                                   **chain_arguments(model.filters))
     H, Q = hessenberg(parts.Phi)
     Qt = np.swapaxes(Q, 1, 2)
     c = np.ascontiguousarray(plant.C @ Q)
