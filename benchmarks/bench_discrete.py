@@ -54,14 +54,14 @@ def naive(model, spec, instants):
     for i in instants:
         gd = control.c2d(control.ss(plant.A[i], plant.B[i], plant.C[i], plant.D[i]), spec.sample_s, "zoh")
         pi = control.c2d(control.tf([model.KP[i], model.KI[i]], [1.0, 0.0]), spec.sample_s, "tustin")
-        w = model.notch_omega[i]
-        notch = control.c2d(control.tf([1.0, 2 * model.notch_zeta_zero[i] * w, w * w],
-                                       [1.0, 2 * model.notch_zeta_pole[i] * w, w * w]), spec.sample_s, "tustin",
-                            prewarp_frequency=w)
         ps = control.ss(pi)
         ctrl = control.ss(ps.A, np.hstack([ps.B, np.zeros((ps.nstates, 1))]), ps.C,
                           np.hstack([ps.D, [[model.KD[i]]]]), spec.sample_s)
-        L = control.ss(notch) * ctrl * gd * control.ss(delay)
+        L = ctrl * gd * control.ss(delay)
+        for k in range(model.filters.K if model.has_filters else 0):  # each section by Tustin at its centre
+            f = control.c2d(control.tf(model.filters.num[i, k], model.filters.den[i, k]), spec.sample_s, "tustin",
+                            prewarp_frequency=model.filters.centre_rad_s()[i, k])
+            L = control.ss(f) * L
         gm, pm, sm, wpc, wgc, wms = control.stability_margins(L, returnall=True)
         cl = control.poles(control.feedback(L, 1))
         out.append((gm, pm, np.max(np.abs(cl))))

@@ -30,7 +30,7 @@ from ..errors import InputError
 from ..tables import did_you_mean
 
 __all__ = ["SECTION_TYPES", "SECTION_PARAMETERS", "FREQUENCY_PARAMETERS", "ParameterSpec", "SectionSpec",
-           "parse_filters", "column_suffix", "notch_to_section", "NAME_PATTERN"]
+           "parse_filters", "column_suffix", "check_keys", "notch_to_section", "NAME_PATTERN"]
 
 #: Section types, in the order of ``docs/project-format.md``.
 SECTION_TYPES = ("notch", "lowpass", "lead_lag", "biquad")
@@ -124,7 +124,8 @@ def _short(v) -> str:
     return txt if len(txt) <= 60 else txt[:57] + "..."
 
 
-def _keys(d, valid, source, key, what="key"):
+def check_keys(d, valid, source, key, what="key"):
+    """Refuse a key of the dict ``d`` (at dotted ``key``) that is not in ``valid``, with a hint."""
     for k in d:
         if k not in valid:
             raise _err(f"unknown {what}{did_you_mean(k, valid)}; valid keys here are {', '.join(valid)}", source,
@@ -146,7 +147,7 @@ def _what(param) -> str:
 def _tune(t, value, source, key, positive) -> tuple[float, float]:
     if not isinstance(t, dict):
         raise _err(f"must be {{\"min\": …, \"max\": …}}, got {_short(t)}", source, key)
-    _keys(t, ("min", "max"), source, key)
+    check_keys(t, ("min", "max"), source, key)
     for k in ("min", "max"):
         if k not in t:
             raise _err(f"needs '{k}'", source, key)
@@ -163,7 +164,7 @@ def _tune(t, value, source, key, positive) -> tuple[float, float]:
 def _value_or_tuned(v, source, key, what) -> tuple[float, tuple[float, float] | None]:
     """A number, or ``{"value": x, "tune": {...}}``: (value, tune range or None); > 0."""
     if isinstance(v, dict):
-        _keys(v, _FORMS["value"], source, key)
+        check_keys(v, _FORMS["value"], source, key)
         if "value" not in v:
             raise _err("needs 'value'", source, key)
         x = _positive(_number(v["value"], source, f"{key}.value"), source, f"{key}.value", what)
@@ -176,12 +177,12 @@ def _parameter(v, param, source, key) -> ParameterSpec:
     what = _what(param)
     is_freq = param in FREQUENCY_PARAMETERS
     if isinstance(v, dict) and "table" in v:
-        _keys(v, _FORMS["table"], source, key)
+        check_keys(v, _FORMS["table"], source, key)
         tab = v["table"]
         tk = f"{key}.table"
         if not isinstance(tab, dict):
             raise _err(f"must be {{\"t_s\": [...], \"values\": [...]}}, got {_short(tab)}", source, tk)
-        _keys(tab, ("t_s", "values"), source, tk)
+        check_keys(tab, ("t_s", "values"), source, tk)
         for k in ("t_s", "values"):
             if not isinstance(tab.get(k), list) or not tab[k]:
                 raise _err(f"'{k}' must be a non-empty list of numbers", source, f"{tk}.{k}" if k in tab else tk)
@@ -202,7 +203,7 @@ def _parameter(v, param, source, key) -> ParameterSpec:
         if not is_freq:
             raise _err(f"only a frequency can track a bending mode; {param} takes a number, "
                        "{\"value\", \"tune\"} or {\"table\"}", source, key)
-        _keys(v, _FORMS["track"], source, key)
+        check_keys(v, _FORMS["track"], source, key)
         mode = v.get("track_mode")
         if isinstance(mode, bool) or not isinstance(mode, int) or mode < 1:
             raise _err(f"must be a bending mode index ≥ 1, got {_short(mode)}", source, f"{key}.track_mode")
@@ -212,11 +213,7 @@ def _parameter(v, param, source, key) -> ParameterSpec:
             fb = _positive(_number(fb, source, f"{key}.fallback_rad_s"), source, f"{key}.fallback_rad_s", what)
         return ParameterSpec(key, "track", mode=mode, ratio=ratio, ratio_tune=rtune, fallback=fb)
     if isinstance(v, dict):
-        valid = _FORMS["value"] + _FORMS["table"] + (_FORMS["track"] if is_freq else ())
-        for k in v:
-            if k not in valid:
-                raise _err(f"unknown key{did_you_mean(k, valid)}; valid keys here are {', '.join(valid)}", source,
-                           f"{key}.{k}")
+        check_keys(v, _FORMS["value"] + _FORMS["table"] + (_FORMS["track"] if is_freq else ()), source, key)
     elif not isinstance(v, (int, float)) or isinstance(v, bool):
         forms = "a number, {\"value\", \"tune\"}, {\"table\"}" + (" or {\"track_mode\", \"ratio\"}" if is_freq else "")
         raise _err(f"must be {forms}, got {_short(v)}", source, key)
@@ -263,7 +260,7 @@ def _section(i, d, source, names) -> SectionSpec:
         raise _err(f"unknown section type {_short(typ)}{hint}; valid types: {', '.join(SECTION_TYPES)}", source,
                    f"{key}.type")
     params = SECTION_PARAMETERS[typ]
-    _keys(d, ("type", "name") + params, source, key, what=f"key for a {typ} section")
+    check_keys(d, ("type", "name") + params, source, key, what=f"key for a {typ} section")
     name = d.get("name", f"{typ}{i + 1}")
     if not isinstance(name, str) or not NAME_PATTERN.match(name):
         raise _err(f"{_short(name)} is not a valid name (a letter, then letters, digits or '_')", source,

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import InputError
 from ..io_utils import InputFile, atomic_write_text, dump_json, input_file, loads_json_strict, read_input_bytes
 from ..tables import did_you_mean
-from .filters import SectionSpec, notch_to_section, parse_filters
+from .filters import SectionSpec, check_keys, notch_to_section, parse_filters
 
 __all__ = [
     "Project",
@@ -132,10 +132,7 @@ def _check_v1_notch(notch, source) -> dict:
     if not isinstance(notch, dict):
         raise InputError(f"must be an object or null, got {json.dumps(notch)[:60]}", source=source,
                          key="key 'notch'")
-    for k in notch:
-        if k not in _V1_NOTCH_KEYS:
-            raise InputError(f"unknown key{did_you_mean(k, _V1_NOTCH_KEYS)}; valid keys here are "
-                             f"{', '.join(_V1_NOTCH_KEYS)}", source=source, key=f"key 'notch.{k}'")
+    check_keys(notch, _V1_NOTCH_KEYS, source, "notch")
     for k in _V1_NOTCH_KEYS:
         if k not in notch:
             if k in ("track_bending_mode", "tracking_ratio"):

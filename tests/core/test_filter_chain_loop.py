@@ -92,7 +92,7 @@ def _L_python_control(m, i, project, filters, w):
     ctrl = (m.KP[i] + m.KI[i] / s) * theta_m + m.KD[i] * control.series(rate, gyro)
     L0 = control.series(ctrl, act, *[_section_tf(sec, m.bend_omega[i, 0]) for sec in filters])
     resp = control.frequency_response(L0, w)
-    return np.asarray(resp.response).ravel() * np.exp(-1j * w * a.delay)
+    return np.asarray(resp.complex).ravel() * np.exp(-1j * w * a.delay)
 
 
 def _chi_roots(m, i, project, filters):

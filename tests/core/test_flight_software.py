@@ -114,27 +114,27 @@ def test_per_instant_shift_and_vehicle_hook(vls_pitch):
 
 
 def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
-    """The simulator's controller block gets the notch of the rule: a frozen flight at 101 s whose
-    run is shifted by +2 s keeps the notch at ω₁(101 s), as shifted_loop_model gives it."""
+    """The simulator's controller block gets the filter chain of the rule: a frozen flight at 101 s
+    whose run is shifted by +2 s keeps the notch at ω₁(101 s), as shifted_loop_model gives it."""
     import gcs_core.simulation.simulator as sim
     from gcs_core.simulation import RunSet, parse_scenarios
 
     seen = []
-    real = sim._c_units
+    real = sim.chain_statespace
 
-    def spy(notch, n, h):
-        seen.append(None if notch is None else tuple(np.array(x, float) for x in notch))
-        return real(notch, n, h)
+    def spy(model):
+        seen.append(model.filters)
+        return real(model)
 
-    monkeypatch.setattr(sim, "_c_units", spy)
+    monkeypatch.setattr(sim, "chain_statespace", spy)
     scen = replace(parse_scenarios(vls_pitch.project)[0], frozen_time=101.0)
     scen = replace(scen, t1=scen.t0 + 0.05)
     sim.simulate_batch(vls_pitch, scen, RunSet.from_arrays(1, time_shift_s=2.0))
     g = vls_pitch.gains
     rule = shifted_loop_model(vls_pitch.project, vls_pitch.database, np.array([101.0]), g.KP[:1], g.KI[:1],
                               g.KD[:1], g.integrator_on[:1], time_shift_s=2.0)
-    assert seen and seen[0] is not None
-    w, zz, zp = seen[0]
+    assert seen and seen[0] is not None and seen[0].names == ("notch",)
+    w, zz, zp = _notch(seen[0])
     rw, rzz, rzp = _notch(rule.filters)
     assert np.all(w == pytest.approx(rw[0], rel=1e-14))
     assert np.all(zz == pytest.approx(rzz[0], rel=1e-14)) and np.all(zp == pytest.approx(rzp[0], rel=1e-14))
