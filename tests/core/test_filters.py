@@ -280,3 +280,19 @@ def test_chain_response_for_the_bode_plot(pitch, pitch_data):
     assert chain.K == 3 and F.shape == (pitch.coefficients.t_s.size, W.size)
     none, F0 = chain_response(_project(pitch_data, []), pitch.coefficients, W)
     assert none is None and np.all(F0 == 1.0)
+
+
+def test_v1_file_through_the_cli_gives_the_same_files(pitch_data, tmp_path):
+    """`gcs analyze` on the v1 form of the sample and on the v2 sample: stability.csv, crossings.csv
+    and robustness.csv byte for byte."""
+    from gcs_core.cli import main
+
+    data = dict(pitch_data, database={"physical": str(sample_path("vls_pitch").parent / "data" / "vls_pitch")})
+    v1 = tmp_path / "v1.json"
+    v1.write_text(json.dumps(_v1(data), indent=2))
+    v2 = tmp_path / "v2.json"
+    v2.write_text(json.dumps(data, indent=2))
+    assert main(["analyze", str(v1), "--out", str(tmp_path / "o1")]) == 0
+    assert main(["analyze", str(v2), "--out", str(tmp_path / "o2")]) == 0
+    for name in ("stability.csv", "crossings.csv", "robustness.csv"):
+        assert (tmp_path / "o1" / name).read_bytes() == (tmp_path / "o2" / name).read_bytes(), name
