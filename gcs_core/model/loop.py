@@ -7,7 +7,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..database import CoefficientTable
-from ..errors import InputError
 from ..project import ActuatorSpec, Project, SecondOrderSpec
 from ..units import G0
 from .filters import FilterChain, filter_chain, scheduled_parameters
