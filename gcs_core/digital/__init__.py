@@ -13,20 +13,20 @@ analysis and the exports (``docs/digital-controller.md``).
 """
 
 from .controller import (CONTROLLER_INPUTS, INTEGRATOR_FEEDTHROUGH, DigitalController, SampledGains,
-                         build_digital_controller, gains_at_samples)
+                         build_digital_controller, chain_arguments, gains_at_samples)
 from .plant import (ZOHDelayParts, anti_alias_statespace, augmented_zoh_statespace, discretize_plant_zoh,
                     zoh_delay_parts)
 from .sections import (METHODS, ContinuousSection, DiscreteSection, c2d_matched, c2d_tustin, c2d_zoh,
                        discretize_section, lowpass_section, notch_section)
 from .spec import (BLOCKS, CENTRE_PARAMETER, CONTROLLER_KEYS, INTEGRATOR_FORMS, SENSORS, AntiAliasSpec,
-                   DigitalControllerSpec, section_block, section_key,
-                   parse_digital_controller, split_delay)
+                   DigitalControllerSpec, parse_digital_controller, section_block, section_key, split_delay)
 from .statespace import DiscreteStackedSS, dseries, zoh_integrals
 
 __all__ = [
-    "AntiAliasSpec", "BLOCKS", "CENTRE_PARAMETER", "CONTROLLER_INPUTS", "CONTROLLER_KEYS", "ContinuousSection", "DigitalController",
-    "DigitalControllerSpec", "DiscreteSection", "DiscreteStackedSS", "INTEGRATOR_FEEDTHROUGH", "INTEGRATOR_FORMS",
-    "METHODS", "SENSORS", "SampledGains", "anti_alias_statespace", "build_digital_controller", "c2d_matched",
-    "c2d_tustin", "c2d_zoh", "discretize_plant_zoh", "discretize_section", "dseries", "gains_at_samples",
-    "lowpass_section", "notch_section", "parse_digital_controller", "section_block", "section_key", "split_delay", "zoh_delay_parts", "ZOHDelayParts", "zoh_integrals",
+    "anti_alias_statespace", "AntiAliasSpec", "BLOCKS", "build_digital_controller", "c2d_matched", "c2d_tustin",
+    "c2d_zoh", "CENTRE_PARAMETER", "chain_arguments", "ContinuousSection", "CONTROLLER_INPUTS", "CONTROLLER_KEYS",
+    "DigitalController", "DigitalControllerSpec", "DiscreteSection", "DiscreteStackedSS", "discretize_plant_zoh",
+    "discretize_section", "dseries", "gains_at_samples", "INTEGRATOR_FEEDTHROUGH", "INTEGRATOR_FORMS",
+    "lowpass_section", "METHODS", "notch_section", "parse_digital_controller", "SampledGains", "section_block",
+    "section_key", "SENSORS", "split_delay", "zoh_delay_parts", "zoh_integrals", "ZOHDelayParts",
 ]

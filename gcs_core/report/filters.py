@@ -22,7 +22,7 @@ __all__ = ["filters_section", "filter_table", "filter_bode_figures", "describe_p
 #: The transfer function of each section type, as the table shows it.
 H_TEXT = {"notch": "(s² + 2ζz·ω·s + ω²)/(s² + 2ζp·ω·s + ω²)", "lowpass": "ω²/(s² + 2ζ·ω·s + ω²)",
           "lead_lag": "(1 + s/ωz)/(1 + s/ωp)", "biquad": "(b2·s² + b1·s + b0)/(a2·s² + a1·s + a0)"}
-#: Frequencies of the Bode figures (linearly spaced: the notch nulls stay sharp).
+#: Frequencies of the Bode figures (linearly spaced, with the sections' centre frequencies).
 N_FREQUENCIES = 600
 _COLUMN_NAMES = {"omega_rad_s": "omega", "zeta_zero": "zeta_zero", "zeta_pole": "zeta_pole", "zeta": "zeta",
                  "omega_zero_rad_s": "omega_zero", "omega_pole_rad_s": "omega_pole"}
@@ -116,9 +116,10 @@ def filter_bode_figures(design_result, model) -> tuple[Figure, ...]:
     chain = model.filters
     bands = _mode_bands(design_result, model)
     top = max([2.0 * float(np.max(chain.centre_rad_s()))] + [1.3 * (b.hi or 0.0) for b in bands])
-    w = np.linspace(top / N_FREQUENCIES, top, N_FREQUENCIES)
-    H = chain.response(1j * w)  # (n, m)
     i = int(np.argmin(np.abs(model.t_s - design_result.lq.t_design_s)))
+    # a linear grid, plus the sections' centres at the design instant (a notch's null is on the grid)
+    w = np.unique(np.concatenate([np.linspace(top / N_FREQUENCIES, top, N_FREQUENCIES), chain.centre_rad_s()[i]]))
+    H = chain.response(1j * w)  # (n, m)
     with np.errstate(divide="ignore"):
         mag = 20.0 * np.log10(np.abs(H))
     ph = np.rad2deg(np.unwrap(np.angle(H), axis=1))

@@ -10,7 +10,7 @@ from scipy.signal import cont2discrete
 from gcs_core.digital import (build_digital_controller, gains_at_samples, lowpass_section, notch_section,
                               parse_digital_controller)
 from gcs_core.model.loop import INTEGRATOR_OFF_POLE
-from gcs_core.model.statespace import controller_statespace, notch_statespace, series
+from gcs_core.model.statespace import controller_statespace, filter_statespace, series
 
 from stability_helpers import make_model
 
@@ -238,11 +238,11 @@ def test_loop_form_integrator_off_is_a_decoupled_placeholder():
 @pytest.mark.parametrize("form", FORMS)
 def test_loop_form_tends_to_the_continuous_controller_and_notch(form):
     """At ω ≪ π/T the discrete controller + notch is the continuous controller_statespace +
-    notch_statespace (model/statespace.py), same sign: relative error below ωT, falling like T
+    filter_statespace of a one-notch chain (model/statespace.py), same sign: relative error below ωT, falling like T
     for the Euler forms and like T² for Tustin (integrator and prewarped notch)."""
     KP, KI, KD = np.array([1.8, 2.4]), np.array([0.5, 0.9]), np.array([0.9, 1.1])
     m = make_model(1.0, -3.0, KP, KI, KD, notch=(40.0, 0.05, 0.5))
-    cont = series(controller_statespace(m), notch_statespace(m))
+    cont = series(controller_statespace(m), filter_statespace(m))
     w = np.array([0.05, 0.2, 1.0, 3.0])
     Hc = cont.response(w)
     errs = []
@@ -273,3 +273,30 @@ def test_notch_as_a_tracking_section_is_discretised_per_row():
         one = build_digital_controller(_spec(), 1.0, 0.2, 0.5, True, notch=notch_section(wi, 0.01, 0.5))
         assert ctrl.sections[0].beta[i] == pytest.approx(one.sections[0].beta[0], rel=1e-15)
         assert ctrl.sections[0].alpha[i] == pytest.approx(one.sections[0].alpha[0], rel=1e-15)
+
+
+def test_chain_arguments_pick_the_block_of_each_section_type():
+    """A project's chain: the notch section is discretised by the "notch" block, the others by
+    "filters" (here ZOH for the notch and matched for the rest, compared with discretize_section);
+    a section at or above Nyquist is a one-line error naming filters[i] and its parameter."""
+    from gcs_core.digital import chain_arguments, discretize_section
+    from gcs_core.errors import InputError
+
+    from stability_helpers import make_chain
+
+    t = np.array([0.0, 1.0])
+    chain = make_chain(t, [("notch", {"omega_rad_s": 24.0, "zeta_zero": 0.02, "zeta_pole": 0.5}),
+                           ("lead_lag", {"omega_zero_rad_s": 3.0, "omega_pole_rad_s": 12.0}),
+                           ("lowpass", {"omega_rad_s": 60.0, "zeta": 0.7})])
+    spec = _spec(discretization={"notch": "zoh", "filters": "matched"})
+    ctrl = build_digital_controller(spec, 1.0, 0.2, 0.5, True, t_s=t, **chain_arguments(chain))
+    assert [s.order for s in ctrl.sections] == [2, 1, 2]
+    for sec, cont, method in zip(ctrl.sections, chain.continuous_sections(), ("zoh", "matched", "matched")):
+        ref = discretize_section(cont, spec.sample_s, method)
+        np.testing.assert_array_equal(sec.beta, ref.beta)
+        np.testing.assert_array_equal(sec.alpha, ref.alpha)
+    fast = make_chain(t, [("notch", {"omega_rad_s": 24.0, "zeta_zero": 0.02, "zeta_pole": 0.5}),
+                          ("lowpass", {"omega_rad_s": 200.0, "zeta": 0.7})])
+    with pytest.raises(InputError, match=r"filters\[1\]\.omega_rad_s") as err:
+        build_digital_controller(_spec(), 1.0, 0.2, 0.5, True, t_s=t, **chain_arguments(fast))
+    assert "\n" not in str(err.value) and "Nyquist" in str(err.value)

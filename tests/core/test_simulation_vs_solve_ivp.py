@@ -1,4 +1,5 @@
-"""The whole sample flight, wind and hot staging included, against scipy ``solve_ivp``.
+"""The whole sample flight, wind and hot staging included, with a filter chain of three sections
+(the sample's tracking notch, a lead-lag, a low-pass on a time table), against scipy ``solve_ivp``.
 
 Oracle: the closed loop of ``docs/simulation.md`` written out below as one ODE, with every
 coefficient interpolated continuously (the database rows linearly in time, the gains between the
@@ -17,7 +18,13 @@ Equations (SI units, radians; θref = 0; Eq. 1 realised as in ``docs/conventions
     bending    η̈ᵢ = −2ζᵢωᵢ·η̇ᵢ − ωᵢ²·ηᵢ + gainᵢ·β
     sensors    θ_m = θ + Σσ'ᵢηᵢ,   ω_raw = q + Σσᵢη̇ᵢ,   ω̈_m = ωg²·(ω_raw − ω_m) − 2ζg·ωg·ω̇_m
     controller e = −θ_m,  ξ̇ = on·e,  y_c = KP·e + KI·ξ − KD·ω_m
-    notch      n̈ = −2ζp·ω_n·ṅ − ω_n²·n + y_c,   u_c = y_c + 2(ζz − ζp)·ω_n·ṅ,   ω_n = ω₁(t)
+    filters    u_c = F₃(F₂(F₁(y_c))), the sample's notch and the sections of CHAIN_EXTRA below, each
+               (b2 s² + b1 s + b0)/(a2 s² + a1 s + a0) from its parameters at t, realised as
+               a2 = 1:  ẍ = −a1·ẋ − a0·x + v,  y = (b0 − b2·a0)·x + (b1 − b2·a1)·ẋ + b2·v
+               a2 = 0:  a1·ẋ = −a0·x + v,      y = (b0 − b1·a0/a1)·x + (b1/a1)·v
+               notch      ω_n = ratio·ω₁(t), (s² + 2ζz·ω_n·s + ω_n²)/(s² + 2ζp·ω_n·s + ω_n²)
+               lead-lag   (s/ωz + 1)/(s/ωp + 1)
+               low-pass   ω²/(s² + 2ζ·ω·s + ω²), ω linear in t between the table's points
     wind       α_w = V_n/U,  V_n = profile(h(t))·sin γ(t) + gust(s),  ṡ = U·[t ≥ t_gust]
                (h, γ the trajectory's altitude_m and gamma_deg columns; the horizontal profile
                wind's component normal to the path; the gust is normal to the path)
@@ -28,6 +35,7 @@ Equations (SI units, radians; θref = 0; Eq. 1 realised as in ``docs/conventions
 from __future__ import annotations
 
 import bisect
+import json
 
 import numpy as np
 import pytest
@@ -41,9 +49,13 @@ COLUMNS = ("M_alpha", "M_beta", "M_q", "Z_alpha", "Z_beta", "U", "bend1_omega", 
            "bend1_slope_gyro", "bend1_slope_att", "bend2_omega", "bend2_zeta", "bend2_gain", "bend2_slope_gyro",
            "bend2_slope_att", "Z_alpha_aero", "altitude_m", "gamma_deg")
 IX = {c: i for i, c in enumerate(COLUMNS)}
-# state layout
-N_STATES = 15
-B, BD, TH, Q, AL, E1, E1D, E2, E2D, WM, WMD, XI, N1, N2, S = range(N_STATES)
+# state layout: the fixed states, then the filter sections' states
+B, BD, TH, Q, AL, E1, E1D, E2, E2D, WM, WMD, XI, S, F0 = range(14)
+#: sections added after the sample's notch (a lead-lag and a low-pass on a time table)
+CHAIN_EXTRA = [{"type": "lead_lag", "name": "lead", "omega_zero_rad_s": 8.0, "omega_pole_rad_s": 12.0},
+               {"type": "lowpass", "name": "lp", "omega_rad_s": {"table": {"t_s": [0.0, 60.0, 147.5],
+                                                                            "values": [70.0, 80.0, 90.0]}},
+                "zeta": 0.7}]
 
 
 class Linear:
@@ -97,14 +109,48 @@ class Loop:
         ev = {e.name: e.t_s for e in design_result.events}
         self.windows = [(ev[w["event"]] - w.get("before_s", 0.0), ev[w["event"]] + w.get("after_s", 0.0))
                         for w in p.data["schedule"]["integrator_off"]]
-        a, gy, n = p.actuator, p.rate_gyro, p.notch
+        a, gy = p.actuator, p.rate_gyro
         self.wa, self.za, self.tau = a.omega, a.zeta, a.delay
         self.wg, self.zg = gy.omega, gy.zeta
-        self.nzz, self.nzp, self.ratio = n.zeta_zero, n.zeta_pole, n.tracking_ratio
+        self.sections = p.data["filters"]  # the project's parameters (the file), not our chain
+        self.orders = [1 if sec["type"] == "lead_lag" else 2 for sec in self.sections]
+        self.n_states = F0 + sum(self.orders)
         self.umin = p.analysis.min_velocity
         self.wind = wind
         self.t_gust = wind["gust"]["at_s"]
         self.hist_t, self.hist = [], []  # accepted steps: end times, dense outputs
+
+    def section(self, sec, t, c):
+        """(b2, b1, b0), (a2, a1, a0) of a section at t from its parameters."""
+        if sec["type"] == "notch":
+            om = sec["omega_rad_s"]
+            wn = om["ratio"] * c[IX["bend1_omega"]] if isinstance(om, dict) else om
+            zz, zp = sec["zeta_zero"], sec["zeta_pole"]
+            return (1.0, 2 * zz * wn, wn * wn), (1.0, 2 * zp * wn, wn * wn)
+        if sec["type"] == "lead_lag":
+            return (0.0, 1.0 / sec["omega_zero_rad_s"], 1.0), (0.0, 1.0 / sec["omega_pole_rad_s"], 1.0)
+        om = sec["omega_rad_s"]
+        w = float(np.interp(t, om["table"]["t_s"], om["table"]["values"])) if isinstance(om, dict) else om
+        return (0.0, 0.0, w * w), (1.0, 2 * sec["zeta"] * w, w * w)
+
+    def chain(self, t, c, z, v, d=None):
+        """The sections' output for input v; their state derivatives into d when given."""
+        i = F0
+        for sec, order in zip(self.sections, self.orders):
+            (b2, b1, b0), (a2, a1, a0) = self.section(sec, t, c)
+            if order == 2:
+                a1, a0, b2, b1, b0 = a1 / a2, a0 / a2, b2 / a2, b1 / a2, b0 / a2
+                y = (b0 - b2 * a0) * z[i] + (b1 - b2 * a1) * z[i + 1] + b2 * v
+                if d is not None:
+                    d[i] = z[i + 1]
+                    d[i + 1] = -a1 * z[i + 1] - a0 * z[i] + v
+            else:
+                y = (b0 - b1 * a0 / a1) * z[i] + b1 / a1 * v
+                if d is not None:
+                    d[i] = (-a0 * z[i] + v) / a1
+            i += order
+            v = y
+        return v
 
     def gains(self, t):
         kp, kd = self.kp_kd(t)
@@ -117,7 +163,7 @@ class Loop:
         kp, ki, kd, _ = self.gains(t)
         theta_m = z[TH] + c[IX["bend1_slope_att"]] * z[E1] + c[IX["bend2_slope_att"]] * z[E2]
         y = kp * (-theta_m) + ki * z[XI] - kd * z[WM]
-        return y + 2.0 * (self.nzz - self.nzp) * self.ratio * c[IX["bend1_omega"]] * z[N2]
+        return self.chain(t, c, z, y)
 
     def delayed_command(self, t):
         s = t - self.tau
@@ -135,7 +181,6 @@ class Loop:
         w_raw = z[Q] + c[IX["bend1_slope_gyro"]] * z[E1D] + c[IX["bend2_slope_gyro"]] * z[E2D]
         e = -theta_m
         y = kp * e + ki * z[XI] - kd * z[WM]
-        wn = self.ratio * c[IX["bend1_omega"]]
         dq_w, da_w = wind_terms(c, U, aw)
         beta = z[B]
         d = np.empty_like(z)
@@ -151,13 +196,12 @@ class Loop:
         d[WM] = z[WMD]
         d[WMD] = self.wg**2 * (w_raw - z[WM]) - 2.0 * self.zg * self.wg * z[WMD]
         d[XI] = on * e
-        d[N1] = z[N2]
-        d[N2] = -2.0 * self.nzp * wn * z[N2] - wn * wn * z[N1] + y
+        self.chain(t, c, z, y, d)
         d[S] = U if t >= self.t_gust else 0.0
         return d
 
     def solve(self, t0, t1, breaks, rtol=1e-7, atol=1e-10):
-        z = np.zeros(N_STATES)
+        z = np.zeros(self.n_states)
         edges = sorted({t0, t1, *[b for b in breaks if t0 < b < t1]})
         for a, b in zip(edges[:-1], edges[1:]):  # restart at every discontinuity of the right-hand side
             solver = RK45(self.rhs, a, z, b, max_step=self.tau, rtol=rtol, atol=atol)
@@ -170,7 +214,7 @@ class Loop:
 
     def at(self, t):
         """States at the times t (after :meth:`solve`)."""
-        out = np.empty((len(t), N_STATES))
+        out = np.empty((len(t), self.n_states))
         for k, s in enumerate(t):
             i = min(bisect.bisect_left(self.hist_t, s), len(self.hist) - 1)
             out[k] = self.hist[i](s)
@@ -178,8 +222,15 @@ class Loop:
 
 
 @pytest.fixture(scope="module")
-def flight():
-    design_result = design(load_project("sample_projects/vls_pitch.json"))
+def flight(tmp_path_factory):
+    from sim_helpers import sample_data
+
+    data = sample_data("vls_pitch")
+    data["filters"] = data["filters"] + CHAIN_EXTRA
+    path = tmp_path_factory.mktemp("ivp") / "vls_pitch_chain.json"
+    path.write_text(json.dumps(data))
+    design_result = design(load_project(path))
+    assert [s["type"] for s in design_result.project.data["filters"]] == ["notch", "lead_lag", "lowpass"]
     scen = next(s for s in parse_scenarios(design_result.project) if s.wind.gust is not None and not s.frozen)
     raw = next(s for s in design_result.project.scenarios if s["name"] == scen.name)
     sim = simulate_batch(design_result, scen)
