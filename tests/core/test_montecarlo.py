@@ -184,6 +184,28 @@ def test_dispersed_margins_equal_analyze(mc, fields, kw):
         assert mg["passes"]["all"][i] == st.passed
 
 
+def test_dispersed_margins_keep_the_filter_chain_nominal(tmp_path):
+    """With bending and a chain (a notch tracking mode 1, a low-pass), a run whose bending
+    frequencies are dispersed or whose plant is time-shifted keeps the flight software's nominal
+    chain: its margins are those of ``analyze`` with the same vehicle change (which keeps the
+    chain on the nominal database at nominal time), not those of a notch that follows the
+    dispersed mode."""
+    from synthetic import write_project
+
+    chain = [{"type": "notch", "omega_rad_s": {"track_mode": 1, "ratio": 1.0}, "zeta_zero": 0.05, "zeta_pole": 0.5},
+             {"type": "lowpass", "omega_rad_s": 60.0, "zeta": 0.7}]
+    res = design(load_project(write_project(tmp_path, overrides={"filters": chain})))
+    runs = RunSet.from_arrays(3, bend_omega_scale=[1.0, 1.15, 1.0], time_shift_s=[0.0, 0.0, 1.5])
+    mg = dispersed_margins(res, runs)
+    refs = (analyze(res, zeros=False), analyze(res, zeros=False, scale={"bend1_omega": 1.15}),
+            analyze(res, zeros=False, time_shift_s=1.5))
+    for i, st in enumerate(refs):
+        mins = st.minima()
+        for col, name in (("min_gm_low_db", "gm_low_db"), ("min_gm_high_db", "gm_high_db"), ("min_pm_deg", "pm_deg")):
+            assert mg[col][i] == pytest.approx(mins[name][0], rel=1e-7), (col, i)
+    assert mg["min_gm_high_db"][1] != pytest.approx(mg["min_gm_high_db"][0], rel=1e-3)  # the dispersion matters
+
+
 # ---- reproducibility, outputs ------------------------------------------------------------
 def test_same_results_whatever_chunk_size_or_workers(mc):
     project, res, a = mc
