@@ -24,7 +24,8 @@ DIGITAL_CSV_FILES = {"rows": "digital_controller.csv", "rule": "digital_rule.csv
                      "sections": "digital_sections.csv", "schedule": "digital_filter_schedule.csv"}
 JSON_FILE = "gcs_export.json"
 MAT_FILE = "gcs_export.mat"
-JSON_FORMAT_VERSION = 1
+#: 2: the filter chain (``filters``) replaces the ``notch`` object of version 1.
+JSON_FORMAT_VERSION = 2
 
 
 def _frame(cols: dict):
