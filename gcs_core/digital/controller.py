@@ -208,7 +208,7 @@ class DigitalController:
     def loop_statespace(self) -> DiscreteStackedSS:
         """The controller as the analysis sees it: inputs (θ_m, ω_m) samples, output
         y = −β_c (θref = 0), closed loop u = −y: the discrete counterpart of
-        :func:`gcs_core.model.statespace.controller_statespace` followed by the notch.
+        :func:`gcs_core.model.statespace.controller_statespace` followed by the filter chain.
 
         y/θ_m = (KP + KI·I(z))·N(z), y/ω_m = KD·N(z), I(z) the integrator form.  Where the
         integrator is off, ξ is a decoupled placeholder at z = e^{−T·INTEGRATOR_OFF_POLE} (the
