@@ -120,13 +120,13 @@ def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
     from gcs_core.simulation import RunSet, parse_scenarios
 
     seen = []
-    real = sim._c_units
+    real = sim.chain_statespace
 
-    def spy(notch, n, h):
-        seen.append(None if notch is None else tuple(np.array(x, float) for x in notch))
-        return real(notch, n, h)
+    def spy(model):  # the loop model whose chain the C block is built from
+        seen.append(None if model.filters is None else _notch(model.filters))
+        return real(model)
 
-    monkeypatch.setattr(sim, "_c_units", spy)
+    monkeypatch.setattr(sim, "chain_statespace", spy)
     scen = replace(parse_scenarios(vls_pitch.project)[0], frozen_time=101.0)
     scen = replace(scen, t1=scen.t0 + 0.05)
     sim.simulate_batch(vls_pitch, scen, RunSet.from_arrays(1, time_shift_s=2.0))
