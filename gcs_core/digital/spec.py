@@ -150,7 +150,7 @@ class DigitalControllerSpec:
         after checking that its centre frequency is below Nyquist (error names ``key``)."""
         if block not in PREWARP_BLOCKS:
             raise ValueError(f"block must be one of {PREWARP_BLOCKS}, got {block!r}")
-        self.check_nyquist_above(section.centre_rad_s, key, t_s, what=f"the {block} frequency")
+        self.check_nyquist_above(section.centre_rad_s, key, t_s, what=f"the centre frequency of section '{section.name}'")
         return discretize_section(section, self.sample_s, self.methods[block], self.prewarp[block])
 
 

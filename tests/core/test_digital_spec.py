@@ -130,6 +130,7 @@ def test_section_at_or_above_nyquist_is_an_error_naming_the_key(method):
     w = np.array([24.0, 100.0, np.pi / 0.02, 200.0])
     with pytest.raises(InputError) as err:
         build_digital_controller(s, 1.0, 0.1, 0.5, True, notch=(w, 0.01, 0.5), t_s=[0.0, 10.0, 20.0, 30.0])
-    assert str(err.value).startswith("vls.json: key 'notch.omega_rad_s', t = 20 s: the notch frequency 157.0796 rad/s")
-    with pytest.raises(InputError, match=r"section 'lp': the filters frequency 180 rad/s"):
+    assert str(err.value).startswith("vls.json: key 'notch.omega_rad_s', t = 20 s: the centre frequency of section "
+                                     "'notch' 157.0796 rad/s")
+    with pytest.raises(InputError, match=r"section 'lp': the centre frequency of section 'lp' 180 rad/s"):
         build_digital_controller(s, 1.0, 0.1, 0.5, True, filters=(lowpass_section(180.0, 0.7, name="lp"),))

@@ -130,3 +130,17 @@ def _prewarped(tf, T, wc):
     den = den * k ** np.arange(den.size - 1, -1, -1)
     b, a, _ = cont2discrete((num, den), T, method="bilinear")
     return b, a, T
+
+
+def test_sampled_section_above_nyquist_is_a_one_line_error(tmp_path, capsys):
+    """A chain section at or above π/T with a sampled controller: ``gcs simulate`` exits 2 with one
+    line naming filters[i] and its parameter (here the low-pass, the second section)."""
+    from sim_helpers import sample_data, simulate_cli
+
+    data = sample_data("vls_pitch")
+    data["filters"] = data["filters"] + [{"type": "lowpass", "name": "lp", "omega_rad_s": 400.0, "zeta": 0.7}]
+    data["controller"] = {"sample_s": 0.01}
+    code, err = simulate_cli(data, tmp_path, capsys)
+    assert code == 2
+    lines = [ln for ln in err.strip().splitlines() if ln]
+    assert len(lines) == 1 and "filters[1].omega_rad_s" in lines[0] and "Nyquist" in lines[0], err
