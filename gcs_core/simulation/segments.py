@@ -2,8 +2,8 @@
 
 The database is interpolated linearly between its rows (:mod:`gcs_core.tables`), so every
 entry of the plant matrices is piecewise linear in time.  Over a segment the simulator takes
-the discrete matrices of the plant (and of the filter chain) at the first and at the last step of the
-segment and interpolates them linearly in between, step by step (``kernel.advance``): a plant
+the discrete matrices of the plant (and of the filter chain) at the first and at the last step
+of the segment and interpolates them linearly in between, step by step (``kernel.advance``): a plant
 that follows its own data to second order.  The interpolated matrices are updated every
 ``every[j]`` steps, at the weight of the group's middle step (:func:`blend_weights`), with
 ``every[j]`` ≤ ``BLEND_EVERY`` = 32 the largest group over which no monitored entry moves by
@@ -57,8 +57,7 @@ from ..model.loop import build_loop_model
 from ..model.statespace import plant_statespace
 
 __all__ = ["Segmentation", "segment_steps", "blend_weights", "chain_entries", "DEFAULT_TOL", "BLEND_DAMPING",
-           "DEFAULT_MAX_S",
-           "MIN_STEPS", "FLOOR", "BLEND_EVERY"]
+           "DEFAULT_MAX_S", "MIN_STEPS", "FLOOR", "BLEND_EVERY"]
 
 #: Default departure of each plant entry from the straight line over a segment (relative).
 DEFAULT_TOL = 0.002
