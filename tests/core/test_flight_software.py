@@ -114,16 +114,16 @@ def test_per_instant_shift_and_vehicle_hook(vls_pitch):
 
 
 def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
-    """The simulator's controller block gets the notch of the rule: a frozen flight at 101 s whose
-    run is shifted by +2 s keeps the notch at ω₁(101 s), as shifted_loop_model gives it."""
+    """The simulator's controller block gets the filter chain of the rule: a frozen flight at 101 s
+    whose run is shifted by +2 s keeps the notch at ω₁(101 s), as shifted_loop_model gives it."""
     import gcs_core.simulation.simulator as sim
     from gcs_core.simulation import RunSet, parse_scenarios
 
     seen = []
     real = sim.chain_statespace
 
-    def spy(model):  # the loop model whose chain the C block is built from
-        seen.append(None if model.filters is None else _notch(model.filters))
+    def spy(model):
+        seen.append(model.filters)
         return real(model)
 
     monkeypatch.setattr(sim, "chain_statespace", spy)
@@ -133,8 +133,8 @@ def test_simulator_notch_equals_the_rule(vls_pitch, monkeypatch):
     g = vls_pitch.gains
     rule = shifted_loop_model(vls_pitch.project, vls_pitch.database, np.array([101.0]), g.KP[:1], g.KI[:1],
                               g.KD[:1], g.integrator_on[:1], time_shift_s=2.0)
-    assert seen and seen[0] is not None
-    w, zz, zp = seen[0]
+    assert seen and seen[0] is not None and seen[0].names == ("notch",)
+    w, zz, zp = _notch(seen[0])
     rw, rzz, rzp = _notch(rule.filters)
     assert np.all(w == pytest.approx(rw[0], rel=1e-14))
     assert np.all(zz == pytest.approx(rzz[0], rel=1e-14)) and np.all(zp == pytest.approx(rzp[0], rel=1e-14))
