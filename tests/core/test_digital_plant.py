@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete, lsim
 
-from gcs_core.digital import (anti_alias_statespace, build_digital_controller, discretize_plant_zoh, dseries,
-                              lowpass_section, parse_digital_controller, split_delay, zoh_delay_parts)
+from gcs_core.digital import (ContinuousSection, anti_alias_statespace, build_digital_controller, discretize_plant_zoh,
+                              dseries, lowpass_section, notch_section, parse_digital_controller, split_delay,
+                              zoh_delay_parts)
 from gcs_core.model.statespace import StackedSS, closed_loop_matrix, plant_statespace, series
 
 from stability_helpers import make_model
@@ -151,9 +152,18 @@ def test_anti_alias_block_is_the_filters_on_the_diagonal():
     assert only.response(w)[0, :, 1, 1] == pytest.approx(np.ones(w.size))
 
 
-@pytest.mark.parametrize("compute_delay_s,integrator", [(0.004, "tustin"), (0.0, "forward_euler"),
-                                                         (0.02, "backward_euler")])
-def test_sampled_loop_equals_a_hybrid_simulation(compute_delay_s, integrator):
+CHAIN = {"notch": dict(notch=(24.0, 0.02, 0.5)),
+         "notch + lead-lag + low-pass": dict(filters=(
+             notch_section(24.0, 0.02, 0.5, name="notch"),
+             ContinuousSection.from_coefficients([0.0, 12.0 / 4.0, 12.0], [0.0, 1.0, 12.0], name="lead"),
+             lowpass_section(60.0, 0.7, name="lp")), filter_blocks=("notch", "filters", "filters"))}
+
+
+@pytest.mark.parametrize("compute_delay_s,integrator,chain", [(0.004, "tustin", "notch"),
+                                                               (0.0, "forward_euler", "notch"),
+                                                               (0.02, "backward_euler", "notch"),
+                                                               (0.004, "tustin", "notch + lead-lag + low-pass")])
+def test_sampled_loop_equals_a_hybrid_simulation(compute_delay_s, integrator, chain):
     """L(z) = C(z)·N(z)·Z{ZOH·G_A·G_P·G_gyro·AA·e^{−sτ}}, τ = compute delay + actuator delay, closed
     by u = −y, against a hybrid simulation: the continuous plant (+ anti-alias filter) on a fine
     grid (ZOH at T/M, scipy), sensors read at t = kT, the controller's step() giving β_c,k, applied
@@ -163,7 +173,7 @@ def test_sampled_loop_equals_a_hybrid_simulation(compute_delay_s, integrator):
     spec = parse_digital_controller({"sample_s": T, "compute_delay_s": compute_delay_s, "integrator": integrator,
                                      "anti_alias": {"rate_gyro": {"omega_rad_s": 70.0, "zeta": 0.7}}})
     G = series(_plant(Ma=(1.0,), Mb=(-3.0,), gyro=(40.0, 0.7)), anti_alias_statespace(spec, 1))
-    ctrl = build_digital_controller(spec, 1.8, 0.5, 0.9, True, notch=(24.0, 0.02, 0.5))
+    ctrl = build_digital_controller(spec, 1.8, 0.5, 0.9, True, **CHAIN[chain])
     # the discrete closed loop from the pieces
     Gd = discretize_plant_zoh(G, T, spec.compute_delay_s + act_delay)
     L = dseries(Gd, ctrl.loop_statespace())
