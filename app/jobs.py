@@ -1,7 +1,7 @@
 """The computations of a session, run in the server's worker pool (``app/executor.py``,
 ``docs/app.md``): opening a project or a database (file reads, CSV parsing, zip extraction and the
 first design), the recompute chain (design, then the stability analysis), the stability analysis of
-a pinned design, performance simulations, Monte Carlo runs and the report.
+a pinned design, performance simulations, Monte Carlo runs, the report and the tuner.
 
 Each job is a pure function of a frozen request (it never touches the session state) that returns a
 frozen result.  :class:`Job` runs one kind of job for a session on its own
@@ -37,7 +37,7 @@ from .throttle import LatestWins
 __all__ = ["Job", "LoadRequest", "Loaded", "run_load", "DesignRequest", "DesignComputed", "compute_design",
            "PinRequest", "PinComputed", "compute_pin", "PerfRequest", "PerfRun", "PerfRuns", "performance_specs",
            "check_performance", "run_performance", "ReportRequest", "ReportFiles", "build_report_files", "MCRequest",
-           "MCRun", "run_montecarlo_request", "REPORT_FORMATS"]
+           "MCRun", "run_montecarlo_request", "REPORT_FORMATS", "TuneRequest", "TuneDone", "run_tune"]
 
 log = logging.getLogger(__name__)
 
@@ -393,3 +393,47 @@ def run_montecarlo_request(req: MCRequest) -> MCRun:
                             scenario=req.scenario, progress=req.progress, cancel=req.cancel,
                             design_result=req.design_result, scheduler=dask_scheduler())
     return MCRun(req, result)
+
+
+# ------------------------------------------------------------------------------ tuner
+@dataclass(frozen=True)
+class TuneRequest:
+    """A tuner run on ``project`` (Q, R, the design instant and its tunable filter parameters),
+    at most ``max_evals`` designs; ``cancel`` set stops it between designs."""
+
+    epoch: int
+    project: Project
+    database: CoefficientTable
+    max_evals: int
+    cancel: threading.Event
+    progress: Callable[[Any], None] | None = None  # TuneProgress after each design
+    check: Callable[[], None] | None = None  # raises JobCancelled once the session is closed
+
+
+@dataclass(frozen=True)
+class TuneDone:
+    """A finished (or cancelled) tuner run: the core's ``TuneResult`` and its best design,
+    designed and analysed on the session's database (``None`` when no design was evaluated),
+    ready to pin and compare."""
+
+    request: TuneRequest
+    result: Any  # gcs_core.tuning.TuneResult
+    design_result: DesignResult | None
+    stability: StabilityResult | None
+
+
+def run_tune(req: TuneRequest) -> TuneDone:
+    """``gcs_core.tuning.tune`` with the request's progress and cancel, then the best design's
+    design and stability analysis (for the Compare tab)."""
+    from gcs_core.tuning import tune
+
+    def cancelled() -> bool:
+        if req.check is not None:
+            req.check()  # a closed session: JobCancelled ends the job
+        return req.cancel.is_set()
+
+    res = tune(req.project, max_evals=req.max_evals, progress=req.progress, cancel=cancelled)
+    if res.project is None:
+        return TuneDone(req, res, None, None)
+    design_result = design(res.project, req.database)
+    return TuneDone(req, res, design_result, analyze(design_result))

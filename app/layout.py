@@ -19,6 +19,7 @@ from .views import (
     DatabaseView,
     DesignControls,
     DesignView,
+    FiltersView,
     GainsView,
     MonteCarloView,
     PerformanceView,
@@ -30,11 +31,11 @@ from .views.base import markdown
 
 log = logging.getLogger(__name__)
 
-TAB_NAMES = ("Project", "Database", "LQ design", "Gain tables", "Stability", "Performance", "Monte Carlo", "Compare",
-             "Report")
+TAB_NAMES = ("Project", "Database", "LQ design", "Gain tables", "Stability", "Filters", "Performance", "Monte Carlo",
+             "Compare", "Report")
 #: Tabs that show the stability analysis: the chain computes it only while one of them is visible
 #: (the analysis is most of the compute of a Q/R change; see docs/app.md).
-STABILITY_TABS = ("Stability", "Compare")
+STABILITY_TABS = ("Stability", "Filters", "Compare")
 
 CSS = """
 .gcs-header { background: #1f3b57; color: white; padding: 0 12px; }
@@ -207,8 +208,8 @@ def _on_tab(state, lazy, old, new):
 
 
 #: The view class of each tab of :data:`TAB_NAMES`.
-TAB_VIEWS = (ProjectView, DatabaseView, DesignView, GainsView, StabilityView, PerformanceView, MonteCarloView,
-             CompareView, ReportView)
+TAB_VIEWS = (ProjectView, DatabaseView, DesignView, GainsView, StabilityView, FiltersView, PerformanceView,
+             MonteCarloView, CompareView, ReportView)
 
 
 class LazyTabs:

@@ -43,6 +43,7 @@ from gcs_core.design.weights import MAX_QALPHA, check_lq_weights
 from gcs_core.errors import InputError
 from gcs_core.io_utils import loads_json_strict
 from gcs_core.limits import check_montecarlo_runs
+from gcs_core.model.filters import with_parameters
 from gcs_core.montecarlo import SUGGESTED_DISPERSIONS, montecarlo_settings, parse_spec, select_scenario
 from gcs_core.pipeline import DesignResult, load_database, schedule_window
 from gcs_core.project import Project
@@ -51,10 +52,13 @@ from gcs_core.samples import list_samples, sample_path, samples_dir
 from gcs_core.stability import StabilityResult
 
 from .executor import JobCancelled, SessionJobs
+from .filters import check_chain, default_section, set_tune_range
 from .frames import indexes_frame
+from .history import Design, DesignHistory
 from .jobs import (DesignComputed, DesignRequest, Job, Loaded, LoadRequest, MCRequest, MCRun, PerfRequest, PerfRuns,
-                   PinComputed, PinRequest, ReportFiles, ReportRequest, build_report_files, check_performance,
-                   compute_design, compute_pin, run_load, run_montecarlo_request, run_performance)
+                   PinComputed, PinRequest, ReportFiles, ReportRequest, TuneDone, TuneRequest, build_report_files,
+                   check_performance, compute_design, compute_pin, run_load, run_montecarlo_request, run_performance,
+                   run_tune)
 from .throttle import LatestWins
 from .uploads import check_upload, decode_text, extract_physical_zip
 from .usertext import public_message
@@ -67,6 +71,8 @@ log = logging.getLogger(__name__)
 DEFAULT_SAMPLE = "vls_pitch"
 #: How many update timings the state keeps.
 TIMING_HISTORY = 200
+#: The most designs one Tune run of the app may evaluate.
+MAX_TUNE_EVALS = 2000
 
 
 @dataclass(frozen=True)
@@ -119,6 +125,14 @@ class ProjectState(param.Parameterized):
     loaded_version = param.Integer(default=0, doc="incremented when a project or database is loaded")
     loading = param.Boolean(default=False, doc="a project or database is being opened")
     pin_running = param.Boolean(default=False, doc="the design to pin is being analysed")
+    can_undo = param.Boolean(default=False, doc="a design change can be undone")
+    can_redo = param.Boolean(default=False, doc="an undone design change can be redone")
+    design_restored = param.Integer(default=0, doc=(
+        "incremented when undo, redo or an adopted tuned design replaces the design (the widgets show it)"))
+    tune_running = param.Boolean(default=False, doc="the tuner runs")
+    tune_progress = param.Parameter(default=None, doc="the tuner's last TuneProgress (evaluations, best violation)")
+    tune_done = param.ClassSelector(class_=TuneDone, default=None, allow_None=True,
+                                    doc="the last tuner run: its result and the analysed best design")
 
     def __init__(self, doc=None, strict_paths: bool = True, notifier=None, jobs: SessionJobs | None = None,
                  **params):
@@ -143,17 +157,26 @@ class ProjectState(param.Parameterized):
                                what="report", **kw)
         self._mc_job = Job(self, run_montecarlo_request, self._mc_updates, "mc_running", self._on_error,
                            what="Monte Carlo", **kw)
+        self._tune_job = Job(self, run_tune, self._tune_updates, "tune_running", self._on_error, what="tuner", **kw)
         self._mc_cancels: list[threading.Event] = []
+        self._tune_cancels: list[threading.Event] = []
         self.jobs.on_close(self.cancel_montecarlo)
+        self.jobs.on_close(self.cancel_tune)
+        #: Undo and redo of the design changes (``app/history.py``).
+        self.history = DesignHistory()
 
     def close(self) -> None:
         """The session was destroyed (``pn.state.on_session_destroyed``): pending requests are
         dropped, the Monte Carlo in flight is cancelled (its event is set), performance runs and the
         report stop at their next check point, and no result is applied any more."""
         self.jobs.close()
-        for job in (self._load_job, self._design_job, self._pin_job, self._perf_job, self._report_job,
-                    self._mc_job):
+        for job in self._jobs:
             job.close()
+
+    @property
+    def _jobs(self) -> tuple:
+        return (self._load_job, self._design_job, self._pin_job, self._perf_job, self._report_job, self._mc_job,
+                self._tune_job)
 
     @property
     def closed(self) -> bool:
@@ -162,9 +185,8 @@ class ProjectState(param.Parameterized):
     @property
     def working(self) -> bool:
         """A job of the session is in flight or waits (opening, design, pin, performance, Monte
-        Carlo or report)."""
-        return any(job.scheduler.busy for job in (self._load_job, self._design_job, self._pin_job, self._perf_job,
-                                                  self._report_job, self._mc_job))
+        Carlo, report or tuner)."""
+        return any(job.scheduler.busy for job in self._jobs)
 
     # ---------------------------------------------------------------------------- messages
     def notify(self, level: str, message: str) -> None:
@@ -279,6 +301,8 @@ class ProjectState(param.Parameterized):
         or synchronously); returns no further updates for the load job."""
         self._epoch += 1
         self.cancel_montecarlo()  # a run for the previous project is dropped when it ends
+        self.cancel_tune()
+        self.history.clear()
         req = loaded.request
         computed = replace(loaded.computed, epoch=self._epoch)
         project, table = loaded.project, loaded.table
@@ -286,6 +310,9 @@ class ProjectState(param.Parameterized):
             self.gain_edits = ()
             self.scenario_results = {}
             self.mc_run = None
+            self.tune_done = None
+            self.tune_progress = None
+            self.can_undo = self.can_redo = False
             self.saved_text = project.to_json() if req.saved else ""
             self.selected_time = float(computed.design_result.lq.t_design_s)
             self.project = project
@@ -364,7 +391,9 @@ class ProjectState(param.Parameterized):
             lq[k] = v
         if lq == self.project.data["lq"]:
             return
-        self.project = self._with_lq(lq)
+        project = self._with_lq(lq)
+        self._record("lq." + ",".join(sorted(changes)))
+        self.project = project
         self._update_modified()
         self.request_update()
 
@@ -395,15 +424,181 @@ class ProjectState(param.Parameterized):
         edit = gain_edit(column, t_s, value)
         edits = [e for e in self.gain_edits if not (e[0] == column and abs(e[1] - t_s) < 1e-9)]
         edits.append(edit)
+        self._record(f"gain_edit.{column}.{t_s:.9g}")
         self.gain_edits = tuple(edits)
         self._update_modified()
         self.request_update()
 
     def clear_gain_edits(self) -> None:
         if self.gain_edits:
+            self._record("gain_edits.clear")
             self.gain_edits = ()
             self._update_modified()
             self.request_update()
+
+    # ---------------------------------------------------------------------------- filters
+    @property
+    def filters_data(self) -> list:
+        """A copy of the project's ``filters`` list (JSON dicts; empty without filters)."""
+        return copy.deepcopy(self.project.data.get("filters") or [])
+
+    def set_filters(self, filters: list, kind: str = "filters") -> None:
+        """Replace the filter chain (a list of section dicts, ``docs/project-format.md``).
+
+        The new project is validated at once, the whole document by the core's loader rules
+        (types, ζ > 0, ratio > 0, tune ranges, names) and the chain against the database and the
+        controller (tracked modes, the Nyquist rule of a sampled controller): on an error it
+        raises the core's one-line ``InputError`` and the design stays as it was."""
+        if list(filters) == (self.project.data.get("filters") or []) and "filters" in self.project.data:
+            return
+        project = self.project.updated("filters", copy.deepcopy(list(filters)))
+        check_chain(project, self.design_result.coefficients)
+        self._record(kind)
+        self.project = project
+        self._update_modified()
+        self.request_update()
+
+    def set_filter_parameter(self, key: str, value: float) -> None:
+        """Set one scalar filter parameter by its dotted key (``filters[0].zeta_pole``,
+        ``filters[0].omega_rad_s.ratio``), keeping its ``tune`` range (``with_parameters``)."""
+        data = with_parameters(self.project.data, {key: float(value)})
+        self.set_filters(data.get("filters") or [], kind=key)
+
+    def set_filter_tune(self, key: str, bounds: tuple[float, float] | None) -> None:
+        """Mark the parameter ``key`` tunable in ``bounds`` = (min, max), or constant (None)."""
+        self.set_filters(set_tune_range(self.filters_data, key, bounds), kind=f"{key}.tune")
+
+    def add_filter(self, section_type: str) -> None:
+        """Append a section of ``section_type`` with default parameters (a notch on the first
+        bending mode's mean frequency when the database has one)."""
+        filters = self.filters_data
+        filters.append(default_section(section_type, filters, self.design_result.coefficients))
+        self.set_filters(filters, kind="filters.add")
+
+    def remove_filter(self, index: int) -> None:
+        filters = self.filters_data
+        if not 0 <= index < len(filters):
+            raise InputError(f"no section {index + 1} (the chain has {len(filters)})", key="filters")
+        del filters[index]
+        self.set_filters(filters, kind="filters.remove")
+
+    def move_filter(self, index: int, delta: int) -> None:
+        """Move section ``index`` by ``delta`` places in the chain (the order sections run in)."""
+        filters = self.filters_data
+        j = index + delta
+        if not (0 <= index < len(filters) and 0 <= j < len(filters)):
+            return
+        filters.insert(j, filters.pop(index))
+        self.set_filters(filters, kind="filters.move")
+
+    # ---------------------------------------------------------------------------- undo / redo
+    def _design(self) -> Design:
+        return Design.of(self.project.data, self.gain_edits)
+
+    def _record(self, kind: str) -> None:
+        """Before a design change of ``kind``: the current design becomes an undo step."""
+        self.history.record(self._design(), kind)
+        self._sync_history()
+
+    def _sync_history(self) -> None:
+        self.param.update(can_undo=self.history.can_undo, can_redo=self.history.can_redo)
+
+    def undo(self) -> None:
+        """Return to the design before the last design change (Q, R, design instant, filters,
+        gain edits, an adopted tuned design)."""
+        self._restore(self.history.undo(self._design()))
+
+    def redo(self) -> None:
+        self._restore(self.history.redo(self._design()))
+
+    def _restore(self, d: Design | None) -> None:
+        self._sync_history()
+        if d is None:
+            return
+        with param.parameterized.batch_call_watchers(self):
+            self.project = replace(self.project, data=d.data_with(self.project.data))
+            self.gain_edits = d.gain_edits
+            self.design_restored += 1
+        self._update_modified()
+        self.request_update()
+
+    # ---------------------------------------------------------------------------- tuner
+    def tune(self, max_evals: int = 200) -> None:
+        """Run the tuner (``gcs_core.tuning.tune``: Q, R, the design instant and the tunable filter
+        parameters) on the current project in a worker; ``tune_progress`` follows each design,
+        ``tune_done`` receives the result, analysed.  :meth:`cancel_tune` stops it between
+        designs (the best so far is kept)."""
+        if self.design_result is None:
+            raise InputError("no design to tune")
+        try:
+            n = int(max_evals)
+        except (TypeError, ValueError):
+            raise InputError(f"'{max_evals}' is not a whole number", key="max evaluations") from None
+        if not 1 <= n <= MAX_TUNE_EVALS or n != max_evals:
+            raise InputError(f"must be a whole number in [1, {MAX_TUNE_EVALS}]", key="max evaluations")
+        event = threading.Event()
+        progress = self._tune_progress_callback()
+
+        def prepare():
+            for old in self._tune_cancels:  # latest wins: a new run replaces the one in flight
+                old.set()
+            self._tune_cancels = [event]
+            self.tune_progress = None
+
+        self._tune_job.submit(TuneRequest(self._epoch, self.project, self.database, n, event, progress,
+                                          self.jobs.check), prepare=prepare)
+
+    def _tune_progress_callback(self):
+        """progress(TuneProgress) for the worker: sets ``tune_progress`` (on the event loop)."""
+        doc = self._doc
+        if doc is None:
+            return lambda p: setattr(self, "tune_progress", p)
+
+        def progress(p):
+            try:
+                doc.add_next_tick_callback(lambda: setattr(self, "tune_progress", p))
+            except Exception:
+                pass
+
+        return progress
+
+    def cancel_tune(self) -> None:
+        """Stop the tuner between two designs; its best design so far is the result."""
+        for ev in self._tune_cancels:
+            ev.set()
+
+    def _tune_updates(self, done: TuneDone) -> dict:
+        if done.request.epoch != self._epoch:
+            return {}
+        res = done.result
+        if res.project is None:
+            self.notify("warning", "the tuner evaluated no design" + (" (cancelled)" if res.cancelled else ""))
+        else:
+            self.notify("success" if res.met else "warning", res.summary().splitlines()[0]
+                        + (" (cancelled)" if res.cancelled else ""))
+        return {"tune_done": done}
+
+    def _tuned(self) -> TuneDone:
+        done = self.tune_done
+        if done is None or done.design_result is None:
+            raise InputError("no tuned design yet: press Tune first")
+        return done
+
+    def pin_tuned(self) -> None:
+        """Pin the tuned design on the Compare tab (current = the session's design)."""
+        done = self._tuned()
+        verdict = "meets every requirement" if done.result.met else f"violation {done.result.violation:.3g}"
+        self.pinned = Pinned(f"tuned ({verdict})", done.design_result, done.stability, None, None)
+
+    def adopt_tuned(self) -> None:
+        """Make the tuned design (its ``lq`` and ``filters``) the session's design; undoable.  The
+        gain-table edits are dropped: the tuner designed without them."""
+        done = self._tuned()
+        d = Design.of(done.result.project.data, ())
+        if d == self._design():
+            return
+        self._record("tune.adopt")
+        self._restore(d)
 
     def _on_design_wait(self, exc: BaseException) -> None:
         self.notify("warning", f"the LQ design waits for a free job slot ({exc})")

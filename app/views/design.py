@@ -10,6 +10,7 @@ import panel as pn
 import param
 from bokeh.models import CustomJSTickFormatter
 from bokeh.events import Tap
+from panel.custom import JSComponent
 
 from gcs_core.design.weights import MAX_QALPHA
 
@@ -22,13 +23,17 @@ class LogSlider(pn.viewable.Viewer):
     """A log-scale slider (over log10 of the value, labelled with the value) plus a typed entry.
 
     ``value`` follows the slider while it moves (the state throttles the work, see
-    ``app/throttle.py``); the typed entry accepts any positive number and widens the slider.
+    ``app/throttle.py``); the typed entry accepts any positive number and widens the slider.  A
+    typed number ≤ 0 is put back; ``on_invalid(number)``, when given, is told (so that the caller
+    can show the core's error for it).
     """
 
     value = param.Number(default=1.0, bounds=(0, None), inclusive_bounds=(False, True))
 
-    def __init__(self, label: str, value: float, log_range=(-4.0, 4.0), name_key: str = "", **params):
+    def __init__(self, label: str, value: float, log_range=(-4.0, 4.0), name_key: str = "", on_invalid=None,
+                 **params):
         super().__init__(value=value, **params)
+        self._on_invalid = on_invalid
         fmt = CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
         lo, hi = log_range
         x = math.log10(value)
@@ -56,6 +61,8 @@ class LogSlider(pn.viewable.Viewer):
             self._guard = True
             self.entry.value = self.value
             self._guard = False
+            if self._on_invalid is not None:
+                self._on_invalid(float(event.new))
             return
         self._set(float(event.new), source="entry")
 
@@ -88,6 +95,38 @@ class LogSlider(pn.viewable.Viewer):
         return pn.Row(self.slider, self.entry, sizing_mode="stretch_width", margin=0)
 
 
+class UndoKeys(JSComponent):
+    """Ctrl+Z (⌘Z) undoes a design change, Ctrl+Shift+Z or Ctrl+Y redoes it, unless the focus is in
+    a text field (where the browser's own undo of the typing applies)."""
+
+    def __init__(self, state, **params):
+        super().__init__(**params)
+        self._state = state
+
+    _esm = """
+    export function render({ model }) {
+      const onkey = (e) => {
+        if (!(e.ctrlKey || e.metaKey) || e.altKey) return
+        const t = e.composedPath ? e.composedPath()[0] : e.target
+        const tag = t && t.tagName ? t.tagName.toLowerCase() : ""
+        if (tag === "input" || tag === "textarea" || (t && t.isContentEditable)) return
+        const k = e.key.toLowerCase()
+        if (k === "z" && !e.shiftKey) { model.send_msg("undo"); e.preventDefault() }
+        else if ((k === "z" && e.shiftKey) || k === "y") { model.send_msg("redo"); e.preventDefault() }
+      }
+      document.addEventListener("keydown", onkey)
+      model.on("remove", () => document.removeEventListener("keydown", onkey))
+      return document.createElement("span")
+    }
+    """
+
+    def _handle_msg(self, msg):
+        if msg == "undo":
+            guarded(self._state, "undo")(self._state.undo)()
+        elif msg == "redo":
+            guarded(self._state, "redo")(self._state.redo)()
+
+
 class DesignControls(TabView):
     """Q (three diagonal weights, or a full matrix) and R on log sliders, the design instant."""
 
@@ -111,8 +150,16 @@ class DesignControls(TabView):
         self.full_q.param.watch(guarded(s, "Q")(self._full_q), "value")
         self.instant.param.watch(guarded(s, "design instant")(self._instant), "value")
         self.instant_time.param.watch(guarded(s, "design instant")(self._instant), "value")
+        self.undo = pn.widgets.Button(name="↶ Undo", width=90, disabled=not s.can_undo, margin=(4, 5),
+                                      css_classes=["gcs-undo"], description="Undo the last design change (Ctrl+Z)")
+        self.redo = pn.widgets.Button(name="↷ Redo", width=90, disabled=not s.can_redo, margin=(4, 5),
+                                      css_classes=["gcs-redo"], description="Redo (Ctrl+Shift+Z or Ctrl+Y)")
+        self.undo.on_click(guarded(s, "undo")(lambda e: s.undo()))
+        self.redo.on_click(guarded(s, "redo")(lambda e: s.redo()))
+        self.keys = UndoKeys(s)
+        s.param.watch(self._undo_buttons, ["can_undo", "can_redo"])
         self._syncing = False
-        s.param.watch(self._sync, ["loaded_version"])
+        s.param.watch(self._sync, ["loaded_version", "design_restored"])
         s.param.watch(self._sync_instant, ["design_result"])
         self._sync()
         self._layout = pn.Column(
@@ -120,8 +167,13 @@ class DesignControls(TabView):
             *self.q_sliders, self.off_diag, self.full_q, self.r_slider,
             markdown("**Design instant**", margin=(4, 5, 0, 5)),
             pn.Row(self.instant, self.instant_time, margin=0),
+            pn.Row(self.undo, self.redo, self.keys, margin=0),
             sizing_mode="stretch_width", margin=0,
         )
+
+    def _undo_buttons(self, *_):
+        self.undo.disabled = not self.state.can_undo
+        self.redo.disabled = not self.state.can_redo
 
     def _q_changed(self, i, v):
         Q = self.state.Q_matrix.copy()

@@ -1,0 +1,92 @@
+"""The Tune button's job (``ProjectState.tune``): the core's tuner in the session's worker pool,
+its progress reaching the state after each design, Cancel stopping it between designs with the
+best so far kept, and the result offered to pin on the Compare tab and to adopt (undoable).
+
+The oracle of the result is the core itself, called another way: the tuned project designed and
+analysed directly, and the tuner's own ``TuneResult``."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from gcs_core.errors import InputError
+from gcs_core.pipeline import design
+from gcs_core.stability import analyze
+
+from app.state import ProjectState
+from loop_doc import FakeDoc, run_loop, until
+from synthetic import DELETE
+
+NOTCH = {"type": "notch", "name": "notch1", "omega_rad_s": {"value": 20.0, "tune": {"min": 16.0, "max": 26.0}},
+         "zeta_zero": 0.05, "zeta_pole": {"value": 0.5, "tune": {"min": 0.2, "max": 0.9}}}
+OVER = {"schema_version": 2, "notch": DELETE, "filters": [NOTCH]}
+
+
+def test_tune_progress_pin_and_adopt_undoable(project_file):
+    s = ProjectState(doc=None, strict_paths=True)
+    s.load_project_file(project_file(OVER))
+    before = s.project
+    seen = []
+    s.param.watch(lambda e: seen.append(e.new), "tune_progress")
+    s.tune(max_evals=6)
+    done = s.tune_done
+    assert done is not None and not s.tune_running
+    res = done.result
+    assert seen and [p.evaluations for p in seen] == sorted(p.evaluations for p in seen)
+    assert seen[-1].evaluations <= 6 and all(p.max_evals == 6 for p in seen)
+    best = [p.best_violation for p in seen]
+    assert all(b2 <= b1 + 1e-12 for b1, b2 in zip(best, best[1:])), "the best violation never grows"
+    assert res.project is not None and s.project is before, "tuning does not change the session's design"
+    # the offered design is the tuned project, designed and analysed on the session's database
+    want = design(res.project, s.database)
+    np.testing.assert_allclose(done.design_result.gains.KP, want.gains.KP)
+    np.testing.assert_allclose(done.stability.gm_low_db, analyze(want).gm_low_db, equal_nan=True)
+    s.pin_tuned()
+    assert s.pinned.design_result is done.design_result and "tuned" in s.pinned.label
+    s.adopt_tuned()
+    assert s.project.data["lq"] == res.project.data["lq"]
+    assert s.project.data["filters"] == res.project.data["filters"]
+    np.testing.assert_allclose(s.design_result.gains.KP, want.gains.KP)
+    s.undo()
+    assert s.project.data["lq"] == before.data["lq"] and s.project.data["filters"] == before.data["filters"]
+    assert not s.modified
+
+
+def test_tune_without_result_cannot_be_pinned_or_adopted(project_file):
+    s = ProjectState(doc=None, strict_paths=True)
+    s.load_project_file(project_file(OVER))
+    for f in (s.pin_tuned, s.adopt_tuned):
+        with pytest.raises(InputError, match="Tune"):
+            f()
+    for bad in (0, -3, 1.5, "x", 10**6):
+        with pytest.raises(InputError, match="max evaluations"):
+            s.tune(max_evals=bad)
+    assert s.tune_done is None and not s.tune_running
+
+
+def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_file):
+    path = project_file(OVER)
+
+    async def main():
+        s = ProjectState(doc=FakeDoc(asyncio.get_running_loop()), strict_paths=True)
+        s.load_project_file(path)
+        await until(lambda: s.project is not None and not s.working)
+        seen = []
+        s.param.watch(lambda e: seen.append(e.new), "tune_progress")
+        s.tune(max_evals=400)
+        assert s.tune_running
+        await until(lambda: len(seen) >= 2, timeout_s=120)
+        s.cancel_tune()
+        await until(lambda: not s.tune_running, timeout_s=120)
+        return s, seen
+
+    s, seen = run_loop(main)
+    done = s.tune_done
+    assert done is not None and done.result.cancelled
+    assert seen[-1].evaluations < 400 and len(done.result.history) == seen[-1].evaluations
+    assert done.design_result is not None and done.result.violation == pytest.approx(seen[-1].best_violation)
+    assert any(m[0] in ("warning", "success") and "cancelled" in m[1] for m in s.messages), s.messages
+    assert not s.working
