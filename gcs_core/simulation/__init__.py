@@ -9,7 +9,6 @@
   evaluates the time-varying plant; :mod:`.kernel` its compiled step loop (:mod:`.reference` the
   numpy oracle); :mod:`.expm` the batched matrix exponential.
 * :mod:`.indexes` performance indexes and verdicts (``performance.json``).
-* :mod:`.tune` automatic Q/R iteration (``gcs tune``).
 """
 
 from dataclasses import dataclass

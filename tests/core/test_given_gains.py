@@ -259,7 +259,8 @@ def test_tuned_project_keeps_its_mat_database_and_gain_table_paths(tmp_path):
         "t_s": "t", "M_alpha": "t", "M_beta": "t"}}}, "gains": {"table": "pd.mat"}})
     project = load_project(p)
     out = tmp_path / "runs" / "tuned"
-    data = tuned_project_data(project, [1.0, 2.0, 3.0], 0.5, out)
+    tuned = {**project.data, "lq": {**project.data["lq"], "Q": [1.0, 2.0, 3.0], "R": 0.5}}
+    data = tuned_project_data(project, tuned, out)
     assert data["database"]["mat"]["file"] == "../../db.mat" and data["gains"]["table"] == "../../pd.mat"
     assert data["lq"]["Q"] == [1.0, 2.0, 3.0] and data["lq"]["R"] == 0.5
     assert project.data["gains"]["table"] == "pd.mat"  # the loaded project is not changed

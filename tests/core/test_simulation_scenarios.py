@@ -1,4 +1,4 @@
-"""Scenario parsing, wind models, indexes, the CLI and the Q/R tuner."""
+"""Scenario parsing, wind models, indexes and the CLI (the tuner: ``test_tuning.py``)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ from gcs_core.cli import EXIT_INPUT, EXIT_REQUIREMENT, main
 from gcs_core.errors import InputError
 from gcs_core.simulation import parse_scenario, step_indexes
 from gcs_core.simulation.scenario import DrydenSpec, GustSpec, ProfileSpec
-from gcs_core.simulation.tune import tune
 from gcs_core.simulation.wind import dryden_field, gust_speed, profile_speed
 from gcs_core.project import load_project
 
@@ -176,29 +175,3 @@ def test_cli_run_writes_design_stability_and_performance(synthetic_project, tmp_
     assert "other/theta_deg" in npz.files
 
 
-def _fake_margins(design_result):
-    return {"gm_low_db": 10.0, "gm_high_db": 10.0, "pm_deg": 45.0, "stable": True}
-
-
-def test_tune_finds_a_design_meeting_the_overshoot_requirement(synthetic_project):
-    """The project's Q gives ~37 % overshoot; with ≤ 25 % required the search finds a Q that meets it."""
-    p = load_project(_project(synthetic_project, **{"requirements.overshoot_pct": 25.0}))
-    tuned = tune(p, max_iter=40, margins_fn=_fake_margins)
-    assert tuned.met and tuned.history[-1]["pass"] and not tuned.history[0]["pass"]
-    assert tuned.performance["scenarios"][0]["overshoot_pct"] <= 25.0
-    assert len(tuned.history) <= 40
-
-
-def test_tune_says_plainly_when_nothing_meets_the_requirements(synthetic_project, tmp_path, capsys):
-    p = _project(synthetic_project, **{"requirements.rise_time_s": [0.001, 0.002]})
-    out = tmp_path / "tune"
-    assert main(["tune", str(p), "--out", str(out), "--max-iter", "3", "--strict"]) == EXIT_REQUIREMENT
-    err = capsys.readouterr().err
-    assert "NO design meets every requirement" in err
-    hist = pd.read_csv(out / "tune_history.csv")
-    assert len(hist) == 3 and not hist["pass"].any()
-    tuned = load_project(out / "project_tuned.json")
-    assert tuned.data["lq"]["R"] == pytest.approx(0.4)
-    from gcs_core.pipeline import design
-
-    design(tuned)  # its database path still resolves from the output folder
