@@ -163,14 +163,15 @@ def check_chain(project, coefficients) -> None:
     the database must have, and with a sampled controller every section's centre frequency
     below Nyquist (``DigitalControllerSpec.check_nyquist_above``, key ``filters[k].omega_rad_s``,
     first time).  Raises the core's ``InputError``."""
+    from gcs_core.digital.controller import chain_arguments
+
     chain = filter_chain(project, coefficients)
     spec = project.digital_controller
     if chain is None or spec is None:
         return
-    centre = chain.centre_rad_s()
-    for k in range(chain.K):
-        spec.check_nyquist_above(centre[:, k], f"filters[{k}].omega_rad_s", chain.t_s,
-                                 what=f"the centre frequency of section '{chain.names[k]}'")
+    args = chain_arguments(chain)  # the sections, blocks and keys the sampled controller discretises
+    for sec, block, key in zip(args["filters"], args["filter_blocks"], args["filter_keys"]):
+        spec.check_nyquist_above(sec.centre_rad_s, key, chain.t_s, what=f"the {block} frequency")
 
 
 @dataclass(frozen=True)

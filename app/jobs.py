@@ -432,7 +432,7 @@ def run_tune(req: TuneRequest) -> TuneDone:
             req.check()  # a closed session: JobCancelled ends the job
         return req.cancel.is_set()
 
-    res = tune(req.project, max_evals=req.max_evals, progress=req.progress, cancel=cancelled)
+    res = tune(req.project, max_evals=req.max_evals, progress=req.progress, cancel=cancelled, database=req.database)
     if res.project is None:
         return TuneDone(req, res, None, None)
     design_result = design(res.project, req.database)
