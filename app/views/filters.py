@@ -104,8 +104,10 @@ class SectionEditor(pn.viewable.Viewer):
                          + (f", {pv.fallback_rad_s:g} rad/s where it has none" if pv.fallback_rad_s else ""))
         if pv.column:
             notes.append(f"overridden at every instant by the database column {md_code(pv.column)}")
-        rows.append(pn.Row(tune, lo, hi, markdown("; ".join(notes), margin=(4, 5), styles={"font-size": "11px"}),
-                           margin=(0, 0, 0, 10)))
+        rows.append(pn.Row(tune, lo, hi, margin=(0, 0, 0, 10)))
+        if notes:
+            rows.append(markdown("; ".join(notes), margin=(0, 5, 0, 15), styles={"font-size": "11px", "color": "#555"},
+                                 sizing_mode="stretch_width"))
         return rows
 
     def sync(self, views) -> None:
@@ -159,8 +161,7 @@ class FiltersView(TabView):
         self.progress_text = markdown("", margin=(0, 5), css_classes=["gcs-tune-progress-text"],
                                       sizing_mode="stretch_width")
         self.tune_result = markdown("", margin=(0, 5), sizing_mode="stretch_width", css_classes=["gcs-tune-result"])
-        self.bounding = table(None, disabled=True, height=150, sizing_mode="stretch_width", visible=False,
-                              name="tune-bounding")
+        self.bounding = table(None, disabled=True, height=160, width=460, visible=False, name="tune-bounding")
         self.pin_tuned = pn.widgets.Button(name="Pin the tuned design (Compare)", width=220, disabled=True,
                                            css_classes=["gcs-tune-pin"])
         self.pin_tuned.on_click(guarded(s, "tuner")(lambda e: s.pin_tuned()))
@@ -420,10 +421,12 @@ class FiltersView(TabView):
         p = s.tune_progress
         self.progress.visible = running or p is not None
         if p is not None:
-            self.progress.max = max(1, int(p.max_evals))
-            self.progress.value = min(int(p.evaluations), self.progress.max)
-            self.progress_text.object = (f"{p.evaluations} of {p.max_evals} designs evaluated · best violation "
-                                         f"{p.best_violation:.4g}" + (" (meets every requirement)" if p.best_met else "")
+            # the tuner may check its best fast design fully once more after the budget
+            self.progress.max = max(1, int(p.max_evals), int(p.evaluations))
+            self.progress.value = int(p.evaluations)
+            best = f"{p.best_violation:.4g}" if np.isfinite(p.best_violation) else "none fully checked yet"
+            self.progress_text.object = (f"{p.evaluations} designs evaluated (budget {p.max_evals}) · best violation "
+                                         f"{best}" + (" (meets every requirement)" if p.best_met else "")
                                          + (" · running" if running else ""))
         elif running:
             self.progress.value = 0
@@ -440,10 +443,19 @@ class FiltersView(TabView):
         res = done.result
         lines = res.summary().splitlines()
         self.tune_result.object = ("**Result**" + (" (cancelled)" if res.cancelled else "") + ": "
-                                   + md_text(lines[0] if lines else "") + f" · {res.designs_per_s:.3g} designs/s")
-        rows = [{"requirement": b.name, "value": b.value, "required": b.required, "slack": b.slack}
+                                   + md_text(lines[0] if lines else "") + "  \nBounded by (smallest slack first):")
+        rows = [{"requirement": b.name, "value": _g(b.value), "required": _g(b.required), "slack": _g(b.slack),
+                 "where": b.where}
                 for b in (res.bounding or ())]
         import pandas as pd
 
         self.bounding.value = pd.DataFrame(rows) if rows else None
         self.bounding.visible = bool(rows)
+
+
+def _g(v) -> str:
+    """A figure of the bounded-by table, 4 significant digits."""
+    try:
+        return f"{float(v):.4g}"
+    except (TypeError, ValueError):
+        return "" if v is None else str(v)
