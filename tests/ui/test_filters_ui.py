@@ -1,5 +1,6 @@
 """The Filters tab in Debian's Chromium: typing a notch ζ pole changes the Bode plot of the chain
-and the margins (on the tab and on the Stability tab), and Undo brings both back exactly.
+and the margins (on the tab and on the Stability tab), and Undo brings both back exactly (the
+button, then the keyboard's redo and undo).
 
 Every wait is on the browser's data (named Bokeh sources), never a fixed sleep: on a loaded
 2-core machine an update can take seconds."""
@@ -93,5 +94,11 @@ def test_typed_notch_zeta_changes_bode_and_margins_and_undo_restores(app_page):
     page.wait_for_function(JS_EQUALS, arg=["flt_bode", "mag_db", mag0], timeout=60_000)
     page.wait_for_function(JS_EQUALS, arg=["flt_margins", "gm_high", gm0], timeout=60_000)
     wait_value(entry, zeta0)
+    # the keyboard: Ctrl+Shift+Z redoes, Ctrl+Z undoes (the focus is on the Undo button, not a text field)
+    page.keyboard.press("Control+Shift+Z")
+    page.wait_for_function(JS_EQUALS, arg=["flt_bode", "mag_db", mag1.tolist()], timeout=60_000)
+    wait_value(entry, zeta0 / 2)
+    page.keyboard.press("Control+z")
+    page.wait_for_function(JS_EQUALS, arg=["flt_bode", "mag_db", mag0], timeout=60_000)
     drv.click_tab(page, "Stability")
     page.wait_for_function(JS_EQUALS, arg=["stab_margins", "gm_high", stab_before], timeout=60_000)
