@@ -574,8 +574,9 @@ class ProjectState(param.Parameterized):
         if res.project is None:
             self.notify("warning", "the tuner evaluated no design" + (" (cancelled)" if res.cancelled else ""))
         else:
-            self.notify("success" if res.met else "warning", res.summary().splitlines()[0]
-                        + (" (cancelled)" if res.cancelled else ""))
+            line = res.summary().splitlines()[0]
+            self.notify("success" if res.met else "warning",
+                        line + (" (cancelled)" if res.cancelled and "cancelled" not in line else ""))
         return {"tune_done": done}
 
     def _tuned(self) -> TuneDone:

@@ -161,7 +161,8 @@ class FiltersView(TabView):
         self.progress_text = markdown("", margin=(0, 5), css_classes=["gcs-tune-progress-text"],
                                       sizing_mode="stretch_width")
         self.tune_result = markdown("", margin=(0, 5), sizing_mode="stretch_width", css_classes=["gcs-tune-result"])
-        self.bounding = table(None, disabled=True, height=160, width=460, visible=False, name="tune-bounding")
+        self.bounding = table(None, disabled=True, height=160, width=460, visible=False, name="tune-bounding",
+                              widths={"requirement": 210, "value": 62, "required": 62, "slack": 62, "where": 110})
         self.pin_tuned = pn.widgets.Button(name="Pin the tuned design (Compare)", width=220, disabled=True,
                                            css_classes=["gcs-tune-pin"])
         self.pin_tuned.on_click(guarded(s, "tuner")(lambda e: s.pin_tuned()))
@@ -442,8 +443,9 @@ class FiltersView(TabView):
             return
         res = done.result
         lines = res.summary().splitlines()
-        self.tune_result.object = ("**Result**" + (" (cancelled)" if res.cancelled else "") + ": "
-                                   + md_text(lines[0] if lines else "") + "  \nBounded by (smallest slack first):")
+        line = lines[0] if lines else ""
+        self.tune_result.object = ("**Result**" + (" (cancelled)" if res.cancelled and "cancelled" not in line else "")
+                                   + ": " + md_text(line) + "  \nBounded by (smallest slack first):")
         rows = [{"requirement": b.name, "value": _g(b.value), "required": _g(b.required), "slack": _g(b.slack),
                  "where": b.where}
                 for b in (res.bounding or ())]
