@@ -32,16 +32,23 @@ JS_COLUMN = """
 }
 """
 
-JS_CHANGED = """
-([name, col, before]) => {
+#: ``[name, col, values, same]``: with ``same`` false, true once the column differs from ``values``;
+#: with ``same`` true, true once it equals them (relative 1e-9; NaN equals NaN).
+JS_COMPARE = """
+([name, col, values, same]) => {
   const doc = window.Bokeh && window.Bokeh.documents[0];
   const m = doc && doc.get_model_by_name(name);
   if (!m) return false;
   const d = m.data;
   const v = d instanceof Map ? d.get(col) : d[col];
-  if (!v || v.length !== before.length) return !!v;
-  for (let i = 0; i < v.length; i++) if (Math.abs(v[i] - before[i]) > 1e-12 * (1 + Math.abs(before[i]))) return true;
-  return false;
+  if (!v || v.length !== values.length) return same ? false : !!v;
+  const tol = same ? 1e-9 : 1e-12;
+  for (let i = 0; i < v.length; i++) {
+    const a = v[i], b = values[i];
+    const equal = (Number.isNaN(a) && Number.isNaN(b)) || Math.abs(a - b) <= tol * (1 + Math.abs(b));
+    if (!equal) return !same;
+  }
+  return same;
 }
 """
 
@@ -72,7 +79,12 @@ def column(page, name, col):
 
 
 def wait_changed(page, name, col, before, timeout_ms=10_000):
-    page.wait_for_function(JS_CHANGED, arg=[name, col, list(before)], timeout=timeout_ms)
+    page.wait_for_function(JS_COMPARE, arg=[name, col, list(before), False], timeout=timeout_ms)
+
+
+def wait_equal(page, name, col, values, timeout_ms=10_000):
+    """Wait until the column equals ``values`` (relative 1e-9)."""
+    page.wait_for_function(JS_COMPARE, arg=[name, col, list(values), True], timeout=timeout_ms)
 
 
 def drag_slider(page, css_class, dx, steps=12):

@@ -18,24 +18,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import app_driver as drv  # noqa: E402
 
-#: True when a named source's column differs from ``before`` (flat numeric column).
-JS_EQUALS = """
-([name, col, want]) => {
-  const doc = window.Bokeh && window.Bokeh.documents[0];
-  const m = doc && doc.get_model_by_name(name);
-  if (!m) return false;
-  const d = m.data;
-  const v = d instanceof Map ? d.get(col) : d[col];
-  if (!v || v.length !== want.length) return false;
-  for (let i = 0; i < v.length; i++) {
-    const a = v[i], b = want[i];
-    if (Number.isNaN(a) && Number.isNaN(b)) continue;
-    if (!(Math.abs(a - b) <= 1e-9 * (1 + Math.abs(b)))) return false;
-  }
-  return true;
-}
-"""
-
 
 @pytest.fixture
 def app_page(page, app_url):
@@ -87,18 +69,17 @@ def test_typed_notch_zeta_changes_bode_and_margins_and_undo_restores(app_page):
     drv.click_tab(page, "Stability")
     drv.wait_changed(page, "stab_margins", "gm_high", stab_before, 60_000)
     drv.click_tab(page, "Filters")
-    page.wait_for_function(JS_EQUALS, arg=["flt_margins", "gm_high", drv.column(page, "stab_margins", "gm_high")],
-                           timeout=60_000)
+    drv.wait_equal(page, "flt_margins", "gm_high", drv.column(page, "stab_margins", "gm_high"), 60_000)
     # undo: the design, the Bode plot and the margins come back exactly
     page.locator(".gcs-undo button").first.click()
-    page.wait_for_function(JS_EQUALS, arg=["flt_bode", "mag_db", mag0], timeout=60_000)
-    page.wait_for_function(JS_EQUALS, arg=["flt_margins", "gm_high", gm0], timeout=60_000)
+    drv.wait_equal(page, "flt_bode", "mag_db", mag0, 60_000)
+    drv.wait_equal(page, "flt_margins", "gm_high", gm0, 60_000)
     wait_value(entry, zeta0)
     # the keyboard: Ctrl+Shift+Z redoes, Ctrl+Z undoes (the focus is on the Undo button, not a text field)
     page.keyboard.press("Control+Shift+Z")
-    page.wait_for_function(JS_EQUALS, arg=["flt_bode", "mag_db", mag1.tolist()], timeout=60_000)
+    drv.wait_equal(page, "flt_bode", "mag_db", mag1.tolist(), 60_000)
     wait_value(entry, zeta0 / 2)
     page.keyboard.press("Control+z")
-    page.wait_for_function(JS_EQUALS, arg=["flt_bode", "mag_db", mag0], timeout=60_000)
+    drv.wait_equal(page, "flt_bode", "mag_db", mag0, 60_000)
     drv.click_tab(page, "Stability")
-    page.wait_for_function(JS_EQUALS, arg=["stab_margins", "gm_high", stab_before], timeout=60_000)
+    drv.wait_equal(page, "stab_margins", "gm_high", stab_before, 60_000)
