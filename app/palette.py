@@ -59,5 +59,7 @@ def bend_color(i: int) -> str:
     return COLORS.get(f"bend{i}", COLORS["bend3"])
 
 
+#: The whole filter chain on the Bode plot (its sections take the SERIES colours, in order).
+FILTER_CHAIN = "#000000"
 #: Colours of several scenario / instant curves in one plot, in order.
 SERIES = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#8C564B", "#000000"]

@@ -29,12 +29,12 @@ from ..filters import mode_bands, param_views
 from ..usertext import html_text, md_code, md_text, public_message
 from .base import TabView, bokeh, guarded, markdown, table
 from .design import LogSlider
-from .stability import MARGIN_CEILING_DB, MARGIN_CEILING_DEG, finite_or
+from .stability import MARGIN_CEILING_DB, MARGIN_CEILING_DEG, finite_or, verdict_html
 
 #: Frequencies of the Bode plot [rad/s]: from here to past the highest mode band.
 BODE_W_MIN = 0.3
 BODE_POINTS = 600
-SECTION_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#56B4E9", "#8C564B")
+SECTION_COLORS = palette.SERIES
 
 
 class SectionEditor(pn.viewable.Viewer):
@@ -189,7 +189,7 @@ class FiltersView(TabView):
             f.vspan(x="x", source=self.src_nyquist, line_color=palette.FAIL, line_dash="dashed", line_width=1.5)
             f.multi_line("xs", col, source=self.src_sections, line_color="color", line_width=1.2, line_dash="dashed",
                          line_alpha=0.8)
-            total = f.line("w", ycol, source=self.src_bode, line_color="#000000", line_width=2.2,
+            total = f.line("w", ycol, source=self.src_bode, line_color=palette.FILTER_CHAIN, line_width=2.2,
                            legend_label="chain")
             plots.finish_legend(f, "bottom_left")
             plots.hover(f, [total], [("ω [rad/s]", "@w{0.[000]}"), ("|H| [dB]", "@mag_db{0.[00]}"),
@@ -205,7 +205,7 @@ class FiltersView(TabView):
         self.src_flex = plots.source("flt_flex", xs=[], ys=[], color=[], name=[])
         self.src_req = {k: plots.source(f"flt_requirement_{k}", y=[]) for k in ("gm", "pm", "flex")}
         self.src_t = plots.source("flt_bode_time", x=[])
-        fg = plots.time_figure("Gain margins and bending-mode peaks against time", "[dB]", height=220)
+        fg = plots.time_figure("Gain margins and bending-mode peaks against time", "margin, peak gain [dB]", height=220)
         plots.line(fg, self.src_m, "t", "gm_low", "gm_low", "gm_low")
         plots.line(fg, self.src_m, "t", "gm_high", "gm_high", "gm_high")
         fg.multi_line("xs", "ys", source=self.src_flex, line_color="color", line_width=1.5, legend_field="name")
@@ -406,13 +406,8 @@ class FiltersView(TabView):
         for k, v in (("gm", max(req.get("gm_low_db", 0.0), req.get("gm_high_db", 0.0)) or None),
                      ("pm", req.get("pm_deg")), ("flex", req.get("flex_gain_db"))):
             self.src_req[k].data = {"y": [float(v)] if v is not None else []}
-        fails = st.failures()
-        verdict = ('<b style="color:#1a7f37">PASS</b> all requirements met' if not fails else
-                   '<b style="color:#D62728">FAIL</b> ' + "; ".join(
-                       f"<b>{html_text(k)}</b> at {v.size} instant(s)" for k, v in fails.items()))
-        mins = st.minima()
-        parts = [f"min {k} {v:.3g} at {tw:g} s" for k, (v, tw) in mins.items() if k != "delay_margin_s"]
-        self.verdict.object = f"{verdict} — {html_text(', '.join(parts))}"
+        parts = [f"min {k} {v:.3g} at {tw:g} s" for k, (v, tw) in st.minima().items() if k != "delay_margin_s"]
+        self.verdict.object = f"{verdict_html(st)} — {html_text(', '.join(parts))}"
 
     def _update_tune(self, *_):
         s = self.state

@@ -24,6 +24,15 @@ BIG = 1e6
 JUMP_PROMPT = "— an event or a worst case —"
 
 
+def verdict_html(st: StabilityResult) -> str:
+    """PASS, or FAIL and the failing requirements with their number of instants (HTML)."""
+    fails = st.failures()
+    if not fails:
+        return '<b style="color:#1a7f37">PASS</b> all requirements met'
+    return '<b style="color:#D62728">FAIL</b> ' + "; ".join(
+        f"<b>{html_text(k)}</b> fails at {v.size} instant(s)" for k, v in fails.items())
+
+
 def finite_or(v, ceiling):
     v = np.asarray(v, float)
     return np.where(np.isfinite(v), np.minimum(v, ceiling), np.where(v > 0, ceiling, np.nan))
@@ -290,11 +299,7 @@ class StabilityView(TabView):
         self._update_digital(st)
         self.src_events.data = plots.events_data(design_result.events)
         # verdict and jumps
-        fails = st.failures()
-        verdict = ('<b style="color:#1a7f37">PASS</b> all requirements met' if not fails else
-                   '<b style="color:#D62728">FAIL</b> ' + "; ".join(
-            f"<b>{html_text(k)}</b> fails at {v.size} instant(s)" for k, v in fails.items()))
-        self.verdict.object = f"{verdict} — {html_text(st.summary().split(';')[0])}"
+        self.verdict.object = f"{verdict_html(st)} — {html_text(st.summary().split(';')[0])}"
         boxes = bool(self.state.project.analysis.mode_dispersions)
         self.mode_worst.visible = boxes
         box = ("; shaded band from each mode's nominal peak to its worst case over analysis.mode_dispersions, "
