@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import panel as pn
@@ -161,8 +162,8 @@ class FiltersView(TabView):
         self.progress_text = markdown("", margin=(0, 5), css_classes=["gcs-tune-progress-text"],
                                       sizing_mode="stretch_width")
         self.tune_result = markdown("", margin=(0, 5), sizing_mode="stretch_width", css_classes=["gcs-tune-result"])
-        self.bounding = table(None, disabled=True, height=160, width=460, visible=False, name="tune-bounding",
-                              widths={"requirement": 210, "value": 62, "required": 62, "slack": 62, "where": 110})
+        self.bounding = table(None, disabled=True, height=160, width=465, visible=False, name="tune-bounding",
+                              widths={"requirement": 170, "value": 72, "required": 78, "slack": 68, "where": 75})
         self.pin_tuned = pn.widgets.Button(name="Pin the tuned design (Compare)", width=220, disabled=True,
                                            css_classes=["gcs-tune-pin"])
         self.pin_tuned.on_click(guarded(s, "tuner")(lambda e: s.pin_tuned()))
@@ -415,6 +416,10 @@ class FiltersView(TabView):
         self.tune.disabled = running
         self.cancel.disabled = not running
         p = s.tune_progress
+        done = s.tune_done
+        if done is not None and not running and p is not None:  # the result's figures are final
+            res = done.result
+            p = replace(p, evaluations=res.evaluations, best_violation=res.violation, best_met=res.met)
         self.progress.visible = running or p is not None
         if p is not None:
             # the tuner may check its best fast design fully once more after the budget
@@ -429,7 +434,6 @@ class FiltersView(TabView):
             self.progress_text.object = "starting the tuner …"
         else:
             self.progress_text.object = ""
-        done = s.tune_done
         have = done is not None and done.design_result is not None and not running
         self.pin_tuned.disabled = self.adopt.disabled = not have
         if done is None:

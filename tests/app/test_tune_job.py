@@ -17,6 +17,7 @@ from gcs_core.pipeline import design
 from gcs_core.stability import analyze
 
 from app.state import ProjectState
+from app.views.filters import FiltersView
 from loop_doc import FakeDoc, run_loop, until
 from synthetic import DELETE
 
@@ -29,12 +30,20 @@ def test_tune_progress_pin_and_adopt_undoable(project_file):
     s = ProjectState(doc=None, strict_paths=True)
     s.load_project_file(project_file(OVER))
     before = s.project
+    view = FiltersView(state=s)
+    view.show()
     seen = []
     s.param.watch(lambda e: seen.append(e.new), "tune_progress")
-    s.tune(max_evals=6)
+    view.max_evals.value = 6
+    view.tune.clicks += 1
     done = s.tune_done
     assert done is not None and not s.tune_running
     res = done.result
+    # the tab shows the result's figures and offers it
+    assert f"{res.evaluations} designs evaluated (budget 6)" in view.progress_text.object
+    assert f"{res.violation:.4g}" in view.progress_text.object or res.violation == 0
+    assert len(view.bounding.value) == len(res.bounding) and view.bounding.visible == bool(res.bounding)
+    assert not view.pin_tuned.disabled and not view.adopt.disabled and view.cancel.disabled
     assert seen and [p.evaluations for p in seen] == sorted(p.evaluations for p in seen)
     # at most max_evals designs, plus one full check of the best fast design (gcs_core.tuning.tune)
     assert seen[-1].evaluations <= 6 + 1 and all(p.max_evals == 6 for p in seen)
