@@ -168,7 +168,8 @@ class ProjectState(param.Parameterized):
     def close(self) -> None:
         """The session was destroyed (``pn.state.on_session_destroyed``): pending requests are
         dropped, the Monte Carlo in flight is cancelled (its event is set), performance runs and the
-        report stop at their next check point, and no result is applied any more."""
+        report stop at their next check point, the tuner at its next design, and no result is applied
+        any more."""
         self.jobs.close()
         for job in self._jobs:
             job.close()

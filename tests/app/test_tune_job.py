@@ -100,3 +100,24 @@ def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_fil
     assert done.design_result is not None and np.isfinite(done.result.violation)
     assert any(m[0] in ("warning", "success") and "cancelled" in m[1] for m in s.messages), s.messages
     assert not s.working
+
+
+def test_a_closed_session_stops_its_tuner(project_file):
+    from app.executor import SLOTS
+
+    path = project_file(OVER)
+
+    async def main():
+        s = ProjectState(doc=FakeDoc(asyncio.get_running_loop()), strict_paths=True)
+        s.load_project_file(path)
+        await until(lambda: s.project is not None and not s.working)
+        seen = []
+        s.param.watch(lambda e: seen.append(e.new), "tune_progress")
+        s.tune(max_evals=400)
+        await until(lambda: len(seen) >= 1, timeout_s=120)
+        s.close()
+        await until(lambda: SLOTS.running == 0, timeout_s=120)  # the pool falls idle: the tuner stopped
+        return s, seen
+
+    s, seen = run_loop(main)
+    assert s.tune_done is None and seen[-1].evaluations < 400
