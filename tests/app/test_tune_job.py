@@ -77,23 +77,28 @@ def test_tune_without_result_cannot_be_pinned_or_adopted(project_file):
     assert s.tune_done is None and not s.tune_running
 
 
-def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_file):
-    path = project_file(OVER)
+async def tuning(path, designs: int, stop) -> tuple:
+    """On the loop: open ``path``, start a tuner of at most ``designs`` designs, wait for two
+    progress reports, then ``stop(state)`` (an awaitable that returns once the tuner is gone);
+    returns (state, progress reports)."""
+    s = ProjectState(doc=FakeDoc(asyncio.get_running_loop()), strict_paths=True)
+    s.load_project_file(path)
+    await until(lambda: s.project is not None and not s.working)
+    seen = []
+    s.param.watch(lambda e: seen.append(e.new), "tune_progress")
+    s.tune(max_evals=designs)
+    assert s.tune_running
+    await until(lambda: len(seen) >= 2, timeout_s=120)
+    await stop(s)
+    return s, seen
 
-    async def main():
-        s = ProjectState(doc=FakeDoc(asyncio.get_running_loop()), strict_paths=True)
-        s.load_project_file(path)
-        await until(lambda: s.project is not None and not s.working)
-        seen = []
-        s.param.watch(lambda e: seen.append(e.new), "tune_progress")
-        s.tune(max_evals=400)
-        assert s.tune_running
-        await until(lambda: len(seen) >= 2, timeout_s=120)
+
+def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_file):
+    async def cancel(s):
         s.cancel_tune()
         await until(lambda: not s.tune_running, timeout_s=120)
-        return s, seen
 
-    s, seen = run_loop(main)
+    s, seen = run_loop(lambda: tuning(project_file(OVER), 400, cancel))
     done = s.tune_done
     assert done is not None and done.result.cancelled
     assert seen[-1].evaluations < 400 and len(done.result.history) == seen[-1].evaluations
@@ -105,19 +110,9 @@ def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_fil
 def test_a_closed_session_stops_its_tuner(project_file):
     from app.executor import SLOTS
 
-    path = project_file(OVER)
-
-    async def main():
-        s = ProjectState(doc=FakeDoc(asyncio.get_running_loop()), strict_paths=True)
-        s.load_project_file(path)
-        await until(lambda: s.project is not None and not s.working)
-        seen = []
-        s.param.watch(lambda e: seen.append(e.new), "tune_progress")
-        s.tune(max_evals=400)
-        await until(lambda: len(seen) >= 1, timeout_s=120)
+    async def close(s):
         s.close()
         await until(lambda: SLOTS.running == 0, timeout_s=120)  # the pool falls idle: the tuner stopped
-        return s, seen
 
-    s, seen = run_loop(main)
+    s, seen = run_loop(lambda: tuning(project_file(OVER), 400, close))
     assert s.tune_done is None and seen[-1].evaluations < 400
