@@ -1,0 +1,118 @@
+"""The Tune button's job (``ProjectState.tune``): the core's tuner in the session's worker pool,
+its progress reaching the state after each design, Cancel stopping it between designs with the
+best so far kept, and the result offered to pin on the Compare tab and to adopt (undoable).
+
+The oracle of the result is the core itself, called another way: the tuned project designed and
+analysed directly, and the tuner's own ``TuneResult``."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from gcs_core.errors import InputError
+from gcs_core.pipeline import design
+from gcs_core.stability import analyze
+
+from app.state import ProjectState
+from app.views.filters import FiltersView
+from loop_doc import FakeDoc, run_loop, until
+from synthetic import DELETE
+
+NOTCH = {"type": "notch", "name": "notch1", "omega_rad_s": {"value": 20.0, "tune": {"min": 16.0, "max": 26.0}},
+         "zeta_zero": 0.05, "zeta_pole": {"value": 0.5, "tune": {"min": 0.2, "max": 0.9}}}
+OVER = {"schema_version": 2, "notch": DELETE, "filters": [NOTCH]}
+
+
+def test_tune_progress_pin_and_adopt_undoable(project_file):
+    s = ProjectState(doc=None, strict_paths=True)
+    s.load_project_file(project_file(OVER))
+    before = s.project
+    view = FiltersView(state=s)
+    view.show()
+    seen = []
+    s.param.watch(lambda e: seen.append(e.new), "tune_progress")
+    view.max_evals.value = 6
+    view.tune.clicks += 1
+    done = s.tune_done
+    assert done is not None and not s.tune_running
+    res = done.result
+    # the tab shows the result's figures and offers it
+    assert f"{res.evaluations} designs evaluated (budget 6)" in view.progress_text.object
+    assert f"{res.violation:.4g}" in view.progress_text.object or res.violation == 0
+    assert len(view.bounding.value) == len(res.bounding) and view.bounding.visible == bool(res.bounding)
+    assert not view.pin_tuned.disabled and not view.adopt.disabled and view.cancel.disabled
+    assert seen and [p.evaluations for p in seen] == sorted(p.evaluations for p in seen)
+    # at most max_evals designs, plus one full check of the best fast design (gcs_core.tuning.tune)
+    assert seen[-1].evaluations <= 6 + 1 and all(p.max_evals == 6 for p in seen)
+    best = [p.best_violation for p in seen]
+    assert all(b2 <= b1 + 1e-12 for b1, b2 in zip(best, best[1:])), "the best violation never grows"
+    assert res.project is not None and s.project is before, "tuning does not change the session's design"
+    # the offered design is the tuned project, designed and analysed on the session's database
+    want = design(res.project, s.database)
+    np.testing.assert_allclose(done.design_result.gains.KP, want.gains.KP)
+    np.testing.assert_allclose(done.stability.gm_low_db, analyze(want).gm_low_db, equal_nan=True)
+    s.pin_tuned()
+    assert s.pinned.design_result is done.design_result and "tuned" in s.pinned.label
+    s.adopt_tuned()
+    assert s.project.data["lq"] == res.project.data["lq"]
+    assert s.project.data["filters"] == res.project.data["filters"]
+    np.testing.assert_allclose(s.design_result.gains.KP, want.gains.KP)
+    s.undo()
+    assert s.project.data["lq"] == before.data["lq"] and s.project.data["filters"] == before.data["filters"]
+    assert not s.modified
+
+
+def test_tune_without_result_cannot_be_pinned_or_adopted(project_file):
+    s = ProjectState(doc=None, strict_paths=True)
+    s.load_project_file(project_file(OVER))
+    for f in (s.pin_tuned, s.adopt_tuned):
+        with pytest.raises(InputError, match="Tune"):
+            f()
+    for bad in (0, -3, 1.5, "x", 10**6):
+        with pytest.raises(InputError, match="max evaluations"):
+            s.tune(max_evals=bad)
+    assert s.tune_done is None and not s.tune_running
+
+
+async def tuning(path, designs: int, stop) -> tuple:
+    """On the loop: open ``path``, start a tuner of at most ``designs`` designs, wait for two
+    progress reports, then ``stop(state)`` (an awaitable that returns once the tuner is gone);
+    returns (state, progress reports)."""
+    s = ProjectState(doc=FakeDoc(asyncio.get_running_loop()), strict_paths=True)
+    s.load_project_file(path)
+    await until(lambda: s.project is not None and not s.working)
+    seen = []
+    s.param.watch(lambda e: seen.append(e.new), "tune_progress")
+    s.tune(max_evals=designs)
+    assert s.tune_running
+    await until(lambda: len(seen) >= 2, timeout_s=120)
+    await stop(s)
+    return s, seen
+
+
+def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_file):
+    async def cancel(s):
+        s.cancel_tune()
+        await until(lambda: not s.tune_running, timeout_s=120)
+
+    s, seen = run_loop(lambda: tuning(project_file(OVER), 400, cancel))
+    done = s.tune_done
+    assert done is not None and done.result.cancelled
+    assert seen[-1].evaluations < 400 and len(done.result.history) == seen[-1].evaluations
+    assert done.design_result is not None and np.isfinite(done.result.violation)
+    assert any(m[0] in ("warning", "success") and "cancelled" in m[1] for m in s.messages), s.messages
+    assert not s.working
+
+
+def test_a_closed_session_stops_its_tuner(project_file):
+    from app.executor import SLOTS
+
+    async def close(s):
+        s.close()
+        await until(lambda: SLOTS.running == 0, timeout_s=120)  # the pool falls idle: the tuner stopped
+
+    s, seen = run_loop(lambda: tuning(project_file(OVER), 400, close))
+    assert s.tune_done is None and seen[-1].evaluations < 400
