@@ -65,7 +65,6 @@ def evaluate(project, database, *, instants=None) -> Evaluation:
     doc for ``instants``.  Bad parameters (a :class:`~gcs_core.errors.GCSError` anywhere) give an
     evaluation with ``error`` set, not an exception."""
     from ..pipeline import design
-    from ..simulation import simulate
     from ..stability import analyze
     from ..stability.flex_dispersion import mode_worst_case
 
@@ -84,7 +83,11 @@ def evaluate(project, database, *, instants=None) -> Evaluation:
                                  source=project.source)
             slacks = stability_slacks(st, mw, idx) if mw is not None else stability_slacks(st)
             met = None
-        perf = simulate(d).performance if project.scenarios else {"scenarios": [], "pass": True}
+        perf = {"scenarios": [], "pass": True}
+        if project.scenarios:
+            from ..simulation import simulate
+
+            perf = simulate(d).performance
         slacks = tuple(slacks) + tuple(performance_slacks(perf))
         if met is None:
             met = all(float(np.min(r.normalized)) >= 0 for r in slacks if np.asarray(r.normalized).size)

@@ -194,9 +194,9 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
 
     def report():
         if progress is not None:
-            b = state["best_full"]
-            progress(TuneProgress(len(history), max_evals, float(b.violation()) if b is not None else float("inf"),
-                                  bool(b.met) if b is not None else False))
+            b, f = state["best_full"], state["best_fast"]
+            v = min(b.violation() if b is not None else np.inf, f[0].violation() if f is not None else np.inf)
+            progress(TuneProgress(len(history), max_evals, float(v), bool(b.met) if b is not None else False))
 
     def run(u, phase, full=False) -> Evaluation:
         if cancel is not None and cancel():
