@@ -1,4 +1,4 @@
-"""The discrete flight controller: PI + rate law, then the discrete sections (notch, filters).
+"""The discrete flight controller: PI + rate law, then the discrete sections (the filter chain).
 
 One object, :class:`DigitalController`, holds the coefficients at n rows.  The rows are the
 sample instants of a simulation (gains from :func:`gains_at_samples`, interpolated per sample)
@@ -28,10 +28,10 @@ import numpy as np
 from ..design.gains import integrator_mask
 from ..model.loop import INTEGRATOR_OFF_POLE
 from .sections import ContinuousSection, DiscreteSection, notch_section
-from .spec import DigitalControllerSpec
+from .spec import DigitalControllerSpec, section_block, section_key
 from .statespace import DiscreteStackedSS, dseries
 
-__all__ = ["DigitalController", "SampledGains", "gains_at_samples", "build_digital_controller",
+__all__ = ["DigitalController", "SampledGains", "gains_at_samples", "build_digital_controller", "chain_arguments",
            "INTEGRATOR_FEEDTHROUGH", "CONTROLLER_INPUTS"]
 
 #: c of ξ_k = s_k + c·T·on_k·e_k for each integrator form.
@@ -283,3 +283,15 @@ def _expand(sec: DiscreteSection, n: int) -> DiscreteSection:
         raise ValueError(f"section '{sec.name}' has {sec.n} rows, expected {n} or 1")
     return DiscreteSection(np.repeat(sec.beta, n, axis=0), np.repeat(sec.alpha, n, axis=0), sec.order, sec.name,
                            sec.sample_s, sec.method)
+
+
+def chain_arguments(chain) -> dict:
+    """The keyword arguments of :func:`build_digital_controller` for a project's filter chain (a
+    :class:`~gcs_core.model.filters.FilterChain`, or None): ``filters`` its continuous sections
+    in chain order, ``filter_blocks`` the ``discretization`` block of each (:func:`~.spec.section_block`:
+    "notch" for a notch, "filters" for the other types) and ``filter_keys`` the project key an
+    out-of-range centre frequency is reported under (:func:`~.spec.section_key`)."""
+    if chain is None or chain.K == 0:
+        return {}
+    return {"filters": chain.continuous_sections(), "filter_blocks": tuple(section_block(t) for t in chain.types),
+            "filter_keys": tuple(section_key(k, t) for k, t in enumerate(chain.types))}
