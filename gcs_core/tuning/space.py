@@ -112,10 +112,7 @@ class SearchSpace:
 
 
 def _filter_parameters(project) -> tuple[SearchParameter, ...]:
-    try:  # TEMPORARY until the chain-core merge
-        from ..model.filters import tunable_parameters
-    except ImportError:
-        return ()
+    from ..model.filters import tunable_parameters
 
     return tuple(SearchParameter(t.key, float(t.value), float(t.min), float(t.max), bool(t.log))
                  for t in tunable_parameters(project))
