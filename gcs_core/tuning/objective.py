@@ -14,7 +14,10 @@ stability figures are per instant: the row of a requirement is its worst instant
   of the two normalised slacks, and the row names the figure that gives it (``bendN_worst_peak_db``
   or ``bendN_worst_pm_deg``).  The worst case holds the highest peak and the smallest distance over
   the box samples, which may come from two samples: where that pessimistic figure fails while
-  every sample's class passes, the slack is 0 (met, no margin); a class ``unstable`` is −1.
+  every sample's class passes, the slack is 0 (met, no margin); a class ``unstable`` is −1 at most.
+  A failing mode adds ``FAIL_GAIN_WEIGHT`` × its normalised peak shortfall: where the phase crosses
+  −180° inside the region the distance is 0 whatever the design, and the peak still tells the
+  search how far the mode is from gain stabilisation.
 * ``d_…``: the same margins of the sampled-data analysis (``controller.sample_s``).
 * Performance (each scenario's verdict in ``performance.json``): ``overshoot_pct``,
   ``settling_time_s``, ``nozzle_max_deg``, ``max_attitude_error_deg``: required − value;
@@ -41,6 +44,8 @@ __all__ = ["BoundingRequirement", "RequirementSlack", "stability_slacks", "perfo
 UNSTABLE_SLACK = -1.0
 #: The largest shortfall one instant or scenario adds to the violation (a missing figure is −∞).
 MAX_GAP = 10.0
+#: Weight of the peak's shortfall in the slack of a failing flex mode (module doc).
+FAIL_GAIN_WEIGHT = 0.1
 
 
 @dataclass(frozen=True)
@@ -105,7 +110,12 @@ def _flex(key, peak_db, pm_deg, cls, stable, t_s, gain_db, pm_req) -> Requiremen
     s = np.maximum(sg, sp)
     ok = np.isin(cls, ("gain", "phase")) & stable
     bad = (cls == "unstable") | ~stable
-    s = np.where(ok, np.maximum(s, 0.0), np.where(bad, np.minimum(s, UNSTABLE_SLACK), np.minimum(s, -1e-9)))
+    # a failing mode also counts FAIL_GAIN_WEIGHT of its gain shortfall: the phase distance is 0
+    # wherever the phase crosses -180 deg inside the region, flat, and the peak still says how far
+    # the mode is from being gain-stabilised
+    fail = np.where(bad, np.minimum(s, UNSTABLE_SLACK), np.minimum(s, -1e-9))
+    fail = fail + FAIL_GAIN_WEIGHT * np.clip(np.minimum(sg, 0.0), -MAX_GAP, 0.0)
+    s = np.where(ok, np.maximum(s, 0.0), fail)
 
     def row(i):
         if sg[i] >= sp[i]:
