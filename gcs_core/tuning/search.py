@@ -14,8 +14,10 @@ The search minimises the violation with a safety margin (``margin``, normalised:
 requirement met with that much to spare, so that the design kept is not on an edge).  A fast
 evaluation that meets the margin is confirmed by a full one; the tuner stops at the first design
 that passes the full verdict with the margin, else returns the best fully-evaluated design
-(``met`` says whether it passes every requirement).  A full evaluation that fails adds its
-failing instants to the instants of the fast ones, so the search does not come back to them.
+(``met`` says whether it passes every requirement).  A new best fast design also gets a full
+evaluation when ``FULL_EVERY`` fast ones have run since the last full one.  A full evaluation that
+fails adds its failing instants to the instants of the fast ones, so the search does not come back
+to them.
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ SIMPLEX_STEP = 0.15
 SEARCH_INSTANTS = 40
 #: The nearly-failing instants of a full evaluation added per requirement.
 NEAR_INSTANTS = 3
+#: A new best fast design this many fast evaluations after the last full one gets a full one.
+FULL_EVERY = 20
 
 
 @dataclass(frozen=True)
@@ -190,7 +194,7 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
     history: list[dict] = []
     cache: dict = {}
     state = {"best_full": None, "best_fast": None, "cancelled": False,
-             "instants": np.zeros(0, int), "n": None}
+             "instants": np.zeros(0, int), "n": None, "since_full": 0}
 
     def report():
         if progress is not None:
@@ -239,8 +243,13 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
             return cache[key]
         ev = run(u, phase)
         v = ev.violation(margin)
-        if v == 0.0 and not ev.full:  # meets the margin on the search's instants: the full verdict
+        state["since_full"] += 1
+        if not ev.full and (v == 0.0 or (state["since_full"] >= FULL_EVERY and state["best_fast"] is not None
+                                         and state["best_fast"][0] is ev)):
+            # meets the margin on the search's instants, or the best for a while: the full verdict,
+            # whose failing instants join the fast evaluations'
             full = run(u, "verify", full=True)
+            state["since_full"] = 0
             if confirmed(full):
                 raise _Stop
             v = full.violation(margin)
