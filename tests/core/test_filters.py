@@ -18,6 +18,8 @@ from gcs_core.model import filter_chain, loop_model_from_design, tunable_paramet
 from gcs_core.project import parse_project
 from gcs_core.samples import sample_path
 
+from sample_helpers import one_notch_data
+
 W = np.geomspace(0.1, 1000.0, 301)
 
 #: (section, closed-form H(s), python-control (num, den)): the four types, with numbers chosen so
@@ -41,12 +43,13 @@ SECTIONS = [
 
 @pytest.fixture(scope="module")
 def pitch_data():
-    return json.loads(open(sample_path("vls_pitch"), encoding="utf-8").read())
+    """The pitch sample as the v1 → v2 migration gives it (its notch only, no tune ranges)."""
+    return one_notch_data("vls_pitch")
 
 
 @pytest.fixture(scope="module")
-def pitch():
-    return design(load_project(sample_path("vls_pitch")))
+def pitch(pitch_data):
+    return design(parse_project(pitch_data, path=sample_path("vls_pitch")))
 
 
 def _with_filters(data, filters):

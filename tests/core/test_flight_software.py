@@ -17,10 +17,12 @@ from gcs_core.model import filter_chain
 from gcs_core.samples import sample_path
 from gcs_core.units import G0
 
+from sample_helpers import one_notch_project
+
 
 @pytest.fixture(scope="module")
 def vls_pitch():
-    return design(load_project(sample_path("vls_pitch")))
+    return design(one_notch_project("vls_pitch"))
 
 
 def _at(db, col, t):

@@ -1,0 +1,31 @@
+"""The shipped samples as their v1 form gives them: the first filter section only (the notch of
+schema_version 1), without the tuner's ``tune`` ranges.  The shipped files add the sections and
+ranges ``gcs tune`` searches (``docs/tuning.md``); tests written against the one-notch chain use
+this form."""
+
+from __future__ import annotations
+
+import json
+
+from gcs_core.project import parse_project
+from gcs_core.samples import sample_path
+
+
+def untuned(value):
+    """A parameter without its ``tune`` range (a tracking ratio's too)."""
+    if isinstance(value, dict) and "tune" in value:
+        return value["value"]
+    if isinstance(value, dict) and "track_mode" in value:
+        return {k: untuned(v) for k, v in value.items()}
+    return value
+
+
+def one_notch_data(name: str) -> dict:
+    """The sample's dict with its first section only, untuned."""
+    data = json.loads(sample_path(name).read_text(encoding="utf-8"))
+    data["filters"] = [{k: untuned(v) for k, v in data["filters"][0].items()}]
+    return data
+
+
+def one_notch_project(name: str):
+    return parse_project(one_notch_data(name), path=sample_path(name))
