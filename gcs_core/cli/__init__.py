@@ -29,7 +29,7 @@ COMMANDS = {
     "analyze": "stability of the detailed loop at every instant (GCS step 3)",
     "simulate": "time-domain simulation of every scenario and performance indexes (GCS step 4)",
     "run": "design + analyze + simulate in one go (GCS steps 1-4)",
-    "tune": "search Q/R, the design instant and the tunable filters until every requirement is met",
+    "tune": "search Q/R, the design instant and the tunable filter parameters until every requirement is met",
     "report": "design report: self-contained HTML (interactive plots) and PDF",
     "export": "gain tables, coefficients, state-space models and filter chain as CSV, JSON, .mat or a C header",
     "montecarlo": "statistical (Monte Carlo) simulation of the design with dispersions",
