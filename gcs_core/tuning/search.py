@@ -94,10 +94,9 @@ class TuneResult:
 
     @property
     def Q(self) -> tuple[float, float, float]:
-        import numpy as _np
-
-        q = _np.array(self.project.data["lq"]["Q"], float)
-        return tuple(float(x) for x in (q if q.ndim == 1 else _np.diag(q)))
+        """The diagonal of the best design's Q."""
+        q = np.array(self.project.data["lq"]["Q"], float)
+        return tuple(float(x) for x in (q if q.ndim == 1 else np.diag(q)))
 
     @property
     def R(self) -> float:

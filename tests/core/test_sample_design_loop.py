@@ -5,7 +5,7 @@ project, its history and its "bounded by" table, and never returns a design wors
 when it said a design meets every requirement), requirement by requirement, with the
 requirements, the scenarios and the mode-dispersion box unchanged.
 
-The budget here is small (``EVALS`` designs, about a minute per sample on the 2-core machine): the
+The budget here is small (``EVALS`` designs; the whole test about 55 s per sample on the loaded 2-core machine): the
 search from the shipped start does not reach a passing design within it, nor within 300 designs
 (``docs/tuning.md`` § the samples), so this checks the loop's agreement, not its closing."""
 
