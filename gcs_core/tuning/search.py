@@ -259,6 +259,7 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
         return v
 
     u0 = space.start()
+    first = None
     try:
         first = run(u0, "start", full=True)
         if confirmed(first):
@@ -297,7 +298,7 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
             state["best_full_u"] = bf[1]
         report()
     seconds = time.perf_counter() - t0
-    start_rows = first.bounding if "first" in locals() and first is not None else ()
+    start_rows = first.bounding if first is not None else ()
     if bfull is None:
         return TuneResult(None, False, float("inf"), {}, space.values(u0), (), start_rows, tuple(history),
                           state["cancelled"], len(history), seconds)
