@@ -14,8 +14,10 @@ The search minimises the violation with a safety margin (``margin``, normalised:
 requirement met with that much to spare, so that the design kept is not on an edge).  A fast
 evaluation that meets the margin is confirmed by a full one; the tuner stops at the first design
 that passes the full verdict with the margin, else returns the best fully-evaluated design
-(``met`` says whether it passes every requirement).  A full evaluation that fails adds its
-failing instants to the instants of the fast ones, so the search does not come back to them.
+(``met`` says whether it passes every requirement).  A new best fast design also gets a full
+evaluation when ``FULL_EVERY`` fast ones have run since the last full one.  A full evaluation that
+fails adds its failing instants to the instants of the fast ones, so the search does not come back
+to them.
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ SIMPLEX_STEP = 0.15
 SEARCH_INSTANTS = 40
 #: The nearly-failing instants of a full evaluation added per requirement.
 NEAR_INSTANTS = 3
+#: A new best fast design this many fast evaluations after the last full one gets a full one.
+FULL_EVERY = 20
 
 
 @dataclass(frozen=True)
@@ -90,10 +94,9 @@ class TuneResult:
 
     @property
     def Q(self) -> tuple[float, float, float]:
-        import numpy as _np
-
-        q = _np.array(self.project.data["lq"]["Q"], float)
-        return tuple(float(x) for x in (q if q.ndim == 1 else _np.diag(q)))
+        """The diagonal of the best design's Q."""
+        q = np.array(self.project.data["lq"]["Q"], float)
+        return tuple(float(x) for x in (q if q.ndim == 1 else np.diag(q)))
 
     @property
     def R(self) -> float:
@@ -190,13 +193,13 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
     history: list[dict] = []
     cache: dict = {}
     state = {"best_full": None, "best_fast": None, "cancelled": False,
-             "instants": np.zeros(0, int), "n": None}
+             "instants": np.zeros(0, int), "n": None, "since_full": 0}
 
     def report():
         if progress is not None:
-            b = state["best_full"]
-            progress(TuneProgress(len(history), max_evals, float(b.violation()) if b is not None else float("inf"),
-                                  bool(b.met) if b is not None else False))
+            b, f = state["best_full"], state["best_fast"]
+            v = min(b.violation() if b is not None else np.inf, f[0].violation() if f is not None else np.inf)
+            progress(TuneProgress(len(history), max_evals, float(v), bool(b.met) if b is not None else False))
 
     def run(u, phase, full=False) -> Evaluation:
         if cancel is not None and cancel():
@@ -239,8 +242,13 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
             return cache[key]
         ev = run(u, phase)
         v = ev.violation(margin)
-        if v == 0.0 and not ev.full:  # meets the margin on the search's instants: the full verdict
+        state["since_full"] += 1
+        if not ev.full and (v == 0.0 or (state["since_full"] >= FULL_EVERY and state["best_fast"] is not None
+                                         and state["best_fast"][0] is ev)):
+            # meets the margin on the search's instants, or the best for a while: the full verdict,
+            # whose failing instants join the fast evaluations'
             full = run(u, "verify", full=True)
+            state["since_full"] = 0
             if confirmed(full):
                 raise _Stop
             v = full.violation(margin)
@@ -251,6 +259,7 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
         return v
 
     u0 = space.start()
+    first = None
     try:
         first = run(u0, "start", full=True)
         if confirmed(first):
@@ -289,7 +298,7 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
             state["best_full_u"] = bf[1]
         report()
     seconds = time.perf_counter() - t0
-    start_rows = first.bounding if "first" in locals() and first is not None else ()
+    start_rows = first.bounding if first is not None else ()
     if bfull is None:
         return TuneResult(None, False, float("inf"), {}, space.values(u0), (), start_rows, tuple(history),
                           state["cancelled"], len(history), seconds)
