@@ -295,7 +295,7 @@ def tune(project, *, max_evals: int = 200, progress=None, cancel=None, design_ti
         history.append(_history_row(len(history) + 1, "verify", space, space.values(bf[1]), ev, margin))
         if bfull is None or _better(ev, bfull, margin):
             bfull = ev
-            state["best_full_u"] = bf[1]
+            state["best_full"], state["best_full_u"] = ev, bf[1]
         report()
     seconds = time.perf_counter() - t0
     start_rows = first.bounding if first is not None else ()

@@ -60,9 +60,15 @@ def scenario_error(extra: dict, key: str = "scenarios[0]") -> str:
     return msg
 
 
-def sample_data(name="vls_pitch") -> dict:
-    """A fresh copy of a sample project's JSON, its database path made absolute."""
-    data = json.loads((SAMPLES / f"{name}.json").read_text())
+def sample_data(name="vls_pitch", one_notch: bool = False) -> dict:
+    """A fresh copy of a sample project's JSON, its database path made absolute; with
+    ``one_notch`` the one-notch untuned form of ``sample_helpers.one_notch_data``."""
+    if one_notch:
+        from sample_helpers import one_notch_data
+
+        data = one_notch_data(name)
+    else:
+        data = json.loads((SAMPLES / f"{name}.json").read_text())
     data["database"]["physical"] = str((SAMPLES / data["database"]["physical"]).resolve())
     return data
 

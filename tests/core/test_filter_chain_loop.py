@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import json
 
 import control
 import numpy as np
@@ -26,6 +25,7 @@ from gcs_core.project import parse_project
 from gcs_core.samples import sample_path
 from gcs_core.stability import analyze
 from gcs_core.units import G0
+from sample_helpers import one_notch_data
 
 CHAIN = [
     {"type": "notch", "name": "notch", "omega_rad_s": {"track_mode": 1, "ratio": 1.0, "fallback_rad_s": 27.0},
@@ -37,8 +37,7 @@ CHAIN = [
 
 
 def _sample(filters=None, ratio=None):
-    d = json.loads(open(sample_path("vls_pitch"), encoding="utf-8").read())
-    d = copy.deepcopy(d)
+    d = one_notch_data("vls_pitch")
     if filters is not None:
         d["filters"] = copy.deepcopy(filters)
     if ratio is not None:

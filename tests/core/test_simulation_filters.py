@@ -137,7 +137,7 @@ def test_sampled_section_above_nyquist_is_a_one_line_error(tmp_path, capsys):
     line naming filters[i] and its parameter (here the low-pass, the second section)."""
     from sim_helpers import sample_data, simulate_cli
 
-    data = sample_data("vls_pitch")
+    data = sample_data("vls_pitch", one_notch=True)
     data["filters"] = data["filters"] + [{"type": "lowpass", "name": "lp", "omega_rad_s": 400.0, "zeta": 0.7}]
     data["controller"] = {"sample_s": 0.01}
     code, err = simulate_cli(data, tmp_path, capsys)

@@ -225,7 +225,7 @@ class Loop:
 def flight(tmp_path_factory):
     from sim_helpers import sample_data
 
-    data = sample_data("vls_pitch")
+    data = sample_data("vls_pitch", one_notch=True)
     data["filters"] = data["filters"] + CHAIN_EXTRA
     # the continuous controller of this file's ODE (the sample's 100 Hz flight computer is checked
     # against its own difference equations in test_simulation_sampled.py)
