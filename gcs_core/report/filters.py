@@ -117,8 +117,9 @@ def filter_bode_figures(design_result, model) -> tuple[Figure, ...]:
     bands = _mode_bands(design_result, model)
     top = max([2.0 * float(np.max(chain.centre_rad_s()))] + [1.3 * (b.hi or 0.0) for b in bands])
     i = int(np.argmin(np.abs(model.t_s - design_result.lq.t_design_s)))
-    # a linear grid, plus the sections' centres at the design instant (a notch's null is on the grid)
-    w = np.unique(np.concatenate([np.linspace(top / N_FREQUENCIES, top, N_FREQUENCIES), chain.centre_rad_s()[i]]))
+    # a log grid over three decades below the top (a Bode plot), plus the sections' centres at
+    # the design instant (a notch's null is on the grid)
+    w = np.unique(np.concatenate([np.geomspace(top * 1e-3, top, N_FREQUENCIES), chain.centre_rad_s()[i]]))
     H = chain.response(1j * w)  # (n, m)
     with np.errstate(divide="ignore"):
         mag = 20.0 * np.log10(np.abs(H))
@@ -133,7 +134,7 @@ def filter_bode_figures(design_result, model) -> tuple[Figure, ...]:
             series.append(Series("range over the schedule", w, np.nanmin(y, axis=0), kind="band",
                                  y2=np.nanmax(y, axis=0), color_index=0))
         figs.append(Figure(id=fid, title=title, x_label="frequency [rad/s]", y_label=y_label,
-                           series=tuple(series), bands=bands, height=0.3,
+                           series=tuple(series), bands=bands, height=0.3, x_log=True,
                            caption=("Grey: each bending mode's frequency range over the schedule (with its "
                                     "analysis.mode_dispersions frequency range)." if fid == "filters_gain" else "")))
     return tuple(figs)

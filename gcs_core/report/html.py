@@ -86,6 +86,8 @@ def _bokeh_figure(fig: Figure):
     kw = {"y_range": tuple(fig.y_range)} if fig.y_range is not None else {}
     if fig.x_range is not None:
         kw["x_range"] = tuple(fig.x_range)
+    if fig.x_log:
+        kw["x_axis_type"] = "log"
     p = figure(width=width, height=max(240, int(width * fig.height)), sizing_mode="stretch_width", **kw,
                x_axis_label=fig.x_label, y_axis_label=fig.y_label,
                tools="pan,wheel_zoom,box_zoom,reset,save", match_aspect=fig.equal_aspect,

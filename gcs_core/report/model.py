@@ -139,6 +139,7 @@ class Figure:
     height: float = 0.32  # height / width of the figure
     y_range: tuple[float, float] | None = None  # fixed y limits (None: automatic)
     x_range: tuple[float, float] | None = None  # fixed x limits (None: automatic)
+    x_log: bool = False  # a logarithmic x axis (frequency plots, as a Bode plot)
 
     @property
     def empty(self) -> bool:

@@ -98,6 +98,8 @@ def figure_to_pdf(fig: Figure, width_pt: float, height_pt: float) -> bytes:
         mf = MplFigure(figsize=(width_pt / 72.0, height_pt / 72.0), layout="constrained")
         ax = mf.add_subplot()
         has_series = _draw(ax, fig)
+        if fig.x_log:
+            ax.set_xscale("log")
         if fig.equal_aspect:
             ax.set_aspect("equal", adjustable="datalim")
         ax.autoscale_view()

@@ -67,6 +67,12 @@ def test_bode_gain_is_the_product_of_the_sections(chain_design):
     assert len(gain.bands) == 2
     assert figure_to_pdf(gain, 500.0, 200.0).startswith(b"%PDF")
     assert _bokeh_figure(phase).renderers
+    # a Bode plot: log frequency axis over three decades, in the PDF and the HTML alike
+    assert gain.x_log and phase.x_log
+    assert line.x[-1] / line.x[0] >= 999.0
+    from bokeh.models import LogScale
+
+    assert isinstance(_bokeh_figure(gain).x_scale, LogScale)
 
 
 def test_report_without_filters_has_no_filter_section(tmp_path):
