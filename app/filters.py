@@ -17,9 +17,10 @@ import numpy as np
 
 from gcs_core.errors import InputError
 from gcs_core.model.filters import SECTION_TYPES, filter_chain
+from gcs_core.stability.flex_dispersion import mode_frequency_ranges
 
 __all__ = ["SECTION_TYPES", "PARAMETERS", "ParamView", "param_views", "default_section", "set_tune_range",
-           "check_chain", "mode_bands", "ModeBand", "COLUMN_SUFFIX"]
+           "check_chain", "mode_bands", "COLUMN_SUFFIX"]
 
 #: The scalar parameters of each section type: (key in the section, label, is a frequency).
 PARAMETERS: dict[str, tuple[tuple[str, str, bool], ...]] = {
@@ -174,27 +175,9 @@ def check_chain(project, coefficients) -> None:
         spec.check_nyquist_above(sec.centre_rad_s, key, chain.t_s, what=f"the {block} frequency")
 
 
-@dataclass(frozen=True)
-class ModeBand:
-    """The frequencies bending mode ``mode`` takes [rad/s]: ``lo``–``hi`` over the flight
-    (``nominal``) widened by its ``analysis.mode_dispersions`` frequency box."""
-
-    mode: int
-    lo: float
-    hi: float
-    nominal: tuple[float, float]
-
-
-def mode_bands(coefficients, mode_dispersions=()) -> list[ModeBand]:
-    """One :class:`ModeBand` per bending mode of ``coefficients`` (the schedule grid)."""
-    boxes = {b.mode: b.frequency for b in mode_dispersions}
-    out = []
-    for j in range(1, coefficients.n_bending + 1):
-        w = np.asarray(coefficients[f"bend{j}_omega"], float)
-        w = w[np.isfinite(w)]
-        if not w.size:
-            continue
-        lo, hi = float(w.min()), float(w.max())
-        f_lo, f_hi = boxes.get(j, (1.0, 1.0))
-        out.append(ModeBand(j, lo * f_lo, hi * f_hi, (lo, hi)))
-    return out
+def mode_bands(coefficients, mode_dispersions=()):
+    """The bending modes' frequency ranges of ``coefficients`` (the schedule grid) widened by their
+    ``analysis.mode_dispersions`` boxes: :func:`gcs_core.stability.flex_dispersion.mode_frequency_ranges`."""
+    w = np.column_stack([np.asarray(coefficients[f"bend{j}_omega"], float)
+                         for j in range(1, coefficients.n_bending + 1)] or [np.zeros((coefficients.t_s.size, 0))])
+    return mode_frequency_ranges(w, mode_dispersions)

@@ -380,7 +380,7 @@ class FiltersView(TabView):
         self.fm.x_range.update(start=float(w[0]), end=float(w[-1]))
         band_txt = "; ".join(f"mode {b.mode}: {b.nominal[0]:.3g}–{b.nominal[1]:.3g} rad/s over the flight"
                              + (f", {b.lo:.3g}–{b.hi:.3g} rad/s with its dispersion box"
-                                if (b.lo, b.hi) != b.nominal else "") for b in bands)
+                                if b.dispersed else "") for b in bands)
         self.bode_note.object = (("Dashed: each section. " if chain is not None and chain.K > 1 else "")
                                  + "Bands: the bending modes (dark: nominal range over the flight; light: widened "
                                  "by analysis.mode_dispersions). " + md_text(band_txt))

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import loop_model_from_design
+from ..stability.flex_dispersion import mode_frequency_ranges
 from .model import Band, Figure, Section, Series, Table, fmt, fmt_time
 
 __all__ = ["filters_section", "filter_table", "filter_bode_figures", "describe_parameter", "H_TEXT",
@@ -95,19 +96,10 @@ def filter_table(design_result, chain) -> Table:
 
 def _mode_bands(design_result, model) -> tuple[Band, ...]:
     """Each bending mode's frequency range over the schedule [rad/s], widened by its
-    ``analysis.mode_dispersions`` frequency factors."""
-    boxes = {s.mode: s for s in design_result.project.analysis.mode_dispersions}
-    bands = []
-    for j in range(model.n_modes):
-        w = model.bend_omega[:, j]
-        lo, hi = float(np.min(w)), float(np.max(w))
-        label = f"mode {j + 1}"
-        box = boxes.get(j + 1)
-        if box is not None and box.frequency[1] > box.frequency[0]:
-            lo, hi = lo * box.frequency[0], hi * box.frequency[1]
-            label += " with its dispersion"
-        bands.append(Band("x", lo, hi, label))
-    return tuple(bands)
+    ``analysis.mode_dispersions`` frequency factors (:func:`~gcs_core.stability.flex_dispersion.mode_frequency_ranges`)."""
+    ranges = mode_frequency_ranges(model.bend_omega, design_result.project.analysis.mode_dispersions)
+    return tuple(Band("x", r.lo, r.hi, f"mode {r.mode}" + (" with its dispersion" if r.dispersed else ""))
+                 for r in ranges)
 
 
 def filter_bode_figures(design_result, model) -> tuple[Figure, ...]:

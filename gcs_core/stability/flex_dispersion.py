@@ -39,8 +39,8 @@ import numpy as np
 from ..errors import InputError
 from ..project import ModeDispersionSpec
 
-__all__ = ["ModeWorstCase", "box_samples", "describe_box", "dispersed_models", "mode_worst_case",
-           "worst_case_columns", "CLASS_SEVERITY", "LATTICE"]
+__all__ = ["ModeWorstCase", "ModeFrequencyRange", "box_samples", "describe_box", "dispersed_models",
+           "mode_frequency_ranges", "mode_worst_case", "worst_case_columns", "CLASS_SEVERITY", "LATTICE"]
 
 #: Severity of a flex class, for the worst case (higher is worse).
 CLASS_SEVERITY = {"gain": 0, "phase": 1, "insufficient": 2, "unstable": 3}
@@ -118,6 +118,41 @@ def describe_box(spec: ModeDispersionSpec) -> str:
         if r[1] > r[0]:
             parts.append(f"{name} ×{r[0]:.3g} … {r[1]:.3g}")
     return ", ".join(parts) or "nominal"
+
+
+@dataclass(frozen=True)
+class ModeFrequencyRange:
+    """The frequencies bending mode ``mode`` (1-based) takes [rad/s]: ``nominal`` = (min, max) of
+    ωᵢ over the flight, and ``lo``–``hi`` that range widened by the mode's
+    ``analysis.mode_dispersions`` frequency factors (equal to ``nominal`` without a box)."""
+
+    mode: int
+    lo: float
+    hi: float
+    nominal: tuple[float, float]
+
+    @property
+    def dispersed(self) -> bool:
+        """True when the box widens the range."""
+        return (self.lo, self.hi) != self.nominal
+
+
+def mode_frequency_ranges(bend_omega, mode_dispersions=()) -> tuple[ModeFrequencyRange, ...]:
+    """One :class:`ModeFrequencyRange` per bending mode of ``bend_omega`` (n, N) [rad/s] (the
+    schedule grid; non-finite values ignored, a mode without any finite value skipped), widened by
+    the :class:`ModeDispersionSpec` frequency factors of ``mode_dispersions``: the bands the
+    Filters tab and the report draw over the chain's Bode plot."""
+    boxes = {b.mode: b.frequency for b in mode_dispersions}
+    w_all = np.atleast_2d(np.asarray(bend_omega, float))
+    out = []
+    for j in range(w_all.shape[1]):
+        w = w_all[:, j][np.isfinite(w_all[:, j])]
+        if not w.size:
+            continue
+        lo, hi = float(w.min()), float(w.max())
+        f_lo, f_hi = boxes.get(j + 1, (1.0, 1.0))
+        out.append(ModeFrequencyRange(j + 1, lo * f_lo, hi * f_hi, (lo, hi)))
+    return tuple(out)
 
 
 def dispersed_models(model, mode: int, factors: np.ndarray):

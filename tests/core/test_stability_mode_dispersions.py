@@ -234,3 +234,23 @@ def test_cli_exits_2_on_an_unknown_mode_index(pitch, tmp_path, capsys, monkeypat
     assert main(["analyze", str(f), "--out", str(tmp_path / "out")]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and "analysis.mode_dispersions[0].mode" in err[0] and "Traceback" not in err[0]
+
+
+@pytest.mark.parametrize("box, lo, hi", [
+    (None, 20.0, 40.0),                           # no box: the range over the flight
+    ({"frequency_pct": 10.0}, 18.0, 44.0),         # ±10 %
+    ({"frequency_pct": [-10.0, 20.0]}, 18.0, 48.0),
+    ({"frequency_pct": [5.0, 5.0]}, 21.0, 42.0),   # a shift-only box moves the range
+])
+def test_mode_frequency_ranges_widen_the_flight_range_by_the_box(box, lo, hi):
+    from gcs_core.project.model import _mode_dispersion
+    from gcs_core.stability.flex_dispersion import mode_frequency_ranges
+
+    w = np.array([[20.0, 70.0], [30.0, np.nan], [40.0, 90.0]])  # (n, N); the NaN is ignored
+    specs = () if box is None else (_mode_dispersion(0, {"mode": 1, **box}),)
+    r1, r2 = mode_frequency_ranges(w, specs)
+    assert (r1.mode, r1.nominal) == (1, (20.0, 40.0))
+    assert (r1.lo, r1.hi) == (pytest.approx(lo), pytest.approx(hi))
+    assert r1.dispersed == (box is not None)
+    assert (r2.mode, r2.lo, r2.hi, r2.dispersed) == (2, 70.0, 90.0, False)
+    assert mode_frequency_ranges(np.zeros((3, 0))) == ()
