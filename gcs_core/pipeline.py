@@ -26,7 +26,7 @@ from .design import (
     inspect_fault_tolerance,
     lq_design,
 )
-from .design.gains import resolve_integrator_off
+from .design.gains import resolve_gain_hold, resolve_integrator_off
 from .design.heritage import load_heritage_gains
 from .design.weights import MAX_QALPHA
 from .errors import InputError
@@ -230,7 +230,9 @@ def design(project: Project, database: CoefficientTable | None = None) -> Design
     coeffs = db.at(t_grid)
     events = flight_events(project, db)
     off = resolve_integrator_off(project.data["schedule"].get("integrator_off", []), events, source=project.source)
-    eq7 = gain_table(t_grid, coeffs["M_alpha"], coeffs["M_beta"], lq.zeta, lq.omega_d, lq.p0, off, source=db.source)
+    hold = resolve_gain_hold(project.data["schedule"].get("gain_hold", []), events, source=project.source)
+    eq7 = gain_table(t_grid, coeffs["M_alpha"], coeffs["M_beta"], lq.zeta, lq.omega_d, lq.p0, off, source=db.source,
+                     gain_hold=hold)
     given = None
     if project.data.get("gains"):
         given = load_heritage_gains(project.data["gains"], t_grid, resolve=project.resolve, source=project.source,

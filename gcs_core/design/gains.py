@@ -14,6 +14,13 @@ Integrator-off windows (``schedule.integrator_off``) are closed intervals [t0, t
 given as ``[t0, t1]`` or relative to a flight event, ``{"event": NAME, "before_s": b, "after_s":
 a}`` = [t_event − b, t_event + a]; :func:`resolve_integrator_off` turns them into absolute
 windows against the events of the database and the project (exact names).
+
+Gain-hold windows (``schedule.gain_hold``, same two forms, :func:`resolve_gain_hold`): the flight
+software stops following the schedule at t0 and keeps KP, KI and KD at their Eq. 7 values at t0
+(linear in the schedule grid) over (t0, t1]; KI stays 0 where an integrator-off window says so.
+This is the usual treatment of a staging transient, where Mβ collapses for a second or two (a
+hot-staging overlap, a tail-off) and Eq. 7 would raise the gains, and with them the loop gain of
+the bending modes, by the same factor (``docs/project-format.md`` § schedule).
 """
 
 from __future__ import annotations
@@ -26,7 +33,8 @@ from ..errors import DesignError, InputError
 from ..tables import did_you_mean
 
 __all__ = ["GainTable", "eq7_gains", "gain_table", "integrator_mask", "GAIN_COLUMNS", "gain_edit",
-           "apply_gain_edits", "resolve_integrator_off", "integrator_windows", "format_integrator_off"]
+           "apply_gain_edits", "resolve_integrator_off", "integrator_windows", "format_integrator_off",
+           "resolve_gain_hold", "gain_hold_windows", "hold_gains"]
 
 #: The gains of the table, the columns a user may edit: KP [rad/rad], KI [1/s], KD [s].
 GAIN_COLUMNS = ("KP", "KI", "KD")
@@ -106,6 +114,16 @@ def resolve_integrator_off(entries, events=(), source="project") -> tuple[tuple[
     naming the key ``schedule.integrator_off[i].event`` (with a "did you mean" hint and the known
     events).
     """
+    return _resolve_windows(entries, events, source, "schedule.integrator_off")
+
+
+def resolve_gain_hold(entries, events=(), source="project") -> tuple[tuple[float, float], ...]:
+    """Absolute gain-hold windows ((t0, t1), …) [s] from the ``schedule.gain_hold`` entries (the
+    forms and errors of :func:`resolve_integrator_off`, keys ``schedule.gain_hold[i]``)."""
+    return _resolve_windows(entries, events, source, "schedule.gain_hold")
+
+
+def _resolve_windows(entries, events, source, what) -> tuple[tuple[float, float], ...]:
     times: dict[str, set] = {}
     for e in events:
         times.setdefault(e.name, set()).add(float(e.t_s))
@@ -115,7 +133,7 @@ def resolve_integrator_off(entries, events=(), source="project") -> tuple[tuple[
             t0, t1 = w
             out.append((float(t0), float(t1)))
             continue
-        key = f"key 'schedule.integrator_off[{i}].event'"
+        key = f"key '{what}[{i}].event'"
         name = w["event"]
         if name not in times:
             known = ", ".join(f"'{n}'" for n in sorted(times, key=lambda n: min(times[n]))) or "none"
@@ -130,12 +148,36 @@ def resolve_integrator_off(entries, events=(), source="project") -> tuple[tuple[
     return tuple(out)
 
 
+def hold_gains(t_s, gains, windows):
+    """The gains ``(KP, KI, KD)`` (each (n,) on the grid ``t_s`` [s]) with every hold window
+    (t0, t1) applied: over the instants t0 < t ≤ t1 each gain takes its value at t0, linear in the
+    grid (held at the first instant when t0 is before it).  Later windows see the earlier ones'
+    result.  Returns new arrays."""
+    t = np.asarray(t_s, dtype=float)
+    out = [np.array(g, dtype=float) for g in gains]
+    for t0, t1 in windows or ():
+        inside = (t > t0) & (t <= t1)
+        if not np.any(inside):
+            continue
+        for g in out:
+            g[inside] = np.interp(t0, t, g)
+    return tuple(out)
+
+
 def integrator_windows(design_result) -> tuple[tuple[float, float], ...]:
     """The absolute integrator-off windows of a :class:`~gcs_core.pipeline.DesignResult` (its
     project's ``schedule.integrator_off`` resolved against its events) [s]."""
     project = design_result.project
     return resolve_integrator_off(project.data["schedule"].get("integrator_off", []), design_result.events,
                                   source=project.source)
+
+
+def gain_hold_windows(design_result) -> tuple[tuple[float, float], ...]:
+    """The absolute gain-hold windows of a :class:`~gcs_core.pipeline.DesignResult` (its project's
+    ``schedule.gain_hold`` resolved against its events) [s]."""
+    project = design_result.project
+    return resolve_gain_hold(project.data["schedule"].get("gain_hold", []), design_result.events,
+                             source=project.source)
 
 
 def format_integrator_off(entries) -> str:
@@ -165,11 +207,13 @@ def check_m_beta(t_s, M_beta, source="database") -> None:
                           f"{M_beta[i]:+.3g})", source=source, key="column 'M_beta'", time_s=t_s[i])
 
 
-def gain_table(t_s, M_alpha, M_beta, zeta, omega_d, p0, integrator_off=(), source="database") -> GainTable:
-    """Eq. 7 gains at every instant, with KI = 0 inside the (absolute) integrator-off windows."""
+def gain_table(t_s, M_alpha, M_beta, zeta, omega_d, p0, integrator_off=(), source="database",
+               gain_hold=()) -> GainTable:
+    """Eq. 7 gains at every instant, held over the (absolute) ``gain_hold`` windows
+    (:func:`hold_gains`), with KI = 0 inside the (absolute) integrator-off windows."""
     t = np.asarray(t_s, dtype=float)
     check_m_beta(t, M_beta, source)
-    KP, KI, KD = eq7_gains(M_alpha, M_beta, zeta, omega_d, p0)
+    KP, KI, KD = hold_gains(t, eq7_gains(M_alpha, M_beta, zeta, omega_d, p0), gain_hold)
     on = integrator_mask(t, integrator_off)
     KI = np.where(on, KI, 0.0)
     return GainTable(t, KP, KI, KD, on, KP.copy(), KD.copy(), np.zeros(t.shape, dtype=bool))

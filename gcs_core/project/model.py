@@ -258,13 +258,14 @@ def _semantic_checks(data, source):
     if not sch["t_end_s"] > sch["t_start_s"]:
         raise InputError(f"must be greater than schedule.t_start_s ({sch['t_start_s']:g})", source=source,
                          key="key 'schedule.t_end_s'")
-    for i, w in enumerate(sch.get("integrator_off", [])):
-        if isinstance(w, dict):  # event-relative: resolved against the events by the design
-            continue
-        t0, t1 = w
-        if t1 < t0:
-            raise InputError(f"window [{t0:g}, {t1:g}] ends before it starts", source=source,
-                             key=f"key 'schedule.integrator_off[{i}]'")
+    for what in ("integrator_off", "gain_hold"):
+        for i, w in enumerate(sch.get(what, [])):
+            if isinstance(w, dict):  # event-relative: resolved against the events by the design
+                continue
+            t0, t1 = w
+            if t1 < t0:
+                raise InputError(f"window [{t0:g}, {t1:g}] ends before it starts", source=source,
+                                 key=f"key 'schedule.{what}[{i}]'")
     check_lq_weights(data["lq"], source=source)
     req = data.get("requirements") or {}
     if "rise_time_s" in req and not req["rise_time_s"][0] < req["rise_time_s"][1]:

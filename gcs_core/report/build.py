@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..design.gains import integrator_windows
+from ..design.gains import gain_hold_windows, integrator_windows
 from ..model import loop_model_from_design
 from ..model.loop import format_instants
 from ..simulation import scenario_performance, simulate
@@ -105,6 +105,10 @@ def inputs_section(design_result, hashes) -> Section:
                   f" ({design_result.gains.t_s.size} instants)"))
     off = integrator_windows(design_result)
     items.append(("integrator off", ", ".join(f"[{fmt(a)}, {fmt(b)}] s" for a, b in off) or "never"))
+    held = gain_hold_windows(design_result)
+    if held:
+        items.append(("gains held", ", ".join(f"({fmt(a)}, {fmt(b)}] s" for a, b in held)
+                      + " (KP, KI, KD keep their Eq. 7 values at the window start)"))
     items.append(("design time", str(d["lq"].get("design_time", "max_qalpha"))))
     act = p.actuator
     if act is not None:

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..design.gains import integrator_windows
+from ..design.gains import gain_hold_windows, integrator_windows
 from .model import Band, Figure, RefLine, Series, Table, fmt, fmt_time
 
-__all__ = ["integrator_off_windows", "event_lines", "gain_figures", "event_gain_table", "gain_units"]
+__all__ = ["integrator_off_windows", "gain_held_windows", "event_lines", "gain_figures", "event_gain_table", "gain_units"]
 
 #: Units of the gains in the Eq. 3/7 convention.
 gain_units = {"KP": "rad/rad", "KI": "1/s", "KD": "s"}
@@ -19,9 +19,18 @@ gain_units = {"KP": "rad/rad", "KI": "1/s", "KD": "s"}
 
 def integrator_off_windows(design_result) -> tuple[tuple[float, float], ...]:
     """The integrator-off windows of the project, clipped to the schedule [s]."""
+    return _clipped(design_result, integrator_windows(design_result))
+
+
+def gain_held_windows(design_result) -> tuple[tuple[float, float], ...]:
+    """The gain-hold windows of the project (``schedule.gain_hold``), clipped to the schedule [s]."""
+    return _clipped(design_result, gain_hold_windows(design_result))
+
+
+def _clipped(design_result, windows) -> tuple[tuple[float, float], ...]:
     t = design_result.gains.t_s
     out = []
-    for t0, t1 in integrator_windows(design_result):
+    for t0, t1 in windows:
         a, b = max(float(t0), float(t[0])), min(float(t1), float(t[-1]))
         if b >= a:
             out.append((a, b))
@@ -35,8 +44,9 @@ def event_lines(design_result) -> tuple[RefLine, ...]:
 
 
 def time_context(design_result) -> tuple[tuple[Band, ...], tuple[RefLine, ...]]:
-    """Bands (integrator off) and lines (events, design instant) of every plot against time."""
+    """Bands (integrator off, gains held) and lines (events, design instant) of every plot against time."""
     bands = tuple(Band("x", a, b, "integrator off") for a, b in integrator_off_windows(design_result))
+    bands += tuple(Band("x", a, b, "gains held", kind="hold") for a, b in gain_held_windows(design_result))
     lines = event_lines(design_result) + (RefLine("x", float(design_result.lq.t_design_s), "design instant"),)
     return bands, lines
 

@@ -16,7 +16,7 @@ import math
 import re
 import secrets
 
-from .model import STATUS_FAIL, STATUS_NOT_COMPUTED, STATUS_PASS, Figure, Report, Section, Table
+from .model import BAND_COLORS, STATUS_FAIL, STATUS_NOT_COMPUTED, STATUS_PASS, Figure, Report, Section, Table
 
 __all__ = ["render_html"]
 
@@ -94,7 +94,7 @@ def _bokeh_figure(fig: Figure):
                toolbar_location="right")
     p.add_tools(HoverTool(tooltips=[("x", "$x{0.0000}"), ("y", "$y{0.0000}")]))
     for b in fig.bands:
-        color = "#d62728" if b.kind == "forbidden" else "#7f7f7f"
+        color = BAND_COLORS.get(b.kind, BAND_COLORS["info"])
         kw = {}
         if b.axis == "x":
             if _finite(b.lo):

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = [
+    "BAND_COLORS",
     "fmt",
     "fmt_time",
     "Series",
@@ -102,16 +103,20 @@ class Series:
             object.__setattr__(self, "y2", _ro(self.y2))
 
 
+#: Colour of a band of each ``Band.kind`` (both renderers).
+BAND_COLORS = {"info": "#7f7f7f", "hold": "#1f77b4", "forbidden": "#d62728"}
+
+
 @dataclass(frozen=True)
 class Band:
-    """A shaded band: ``axis="x"`` spans x in [lo, hi] (an integrator-off window), ``axis="y"``
-    spans y in [lo, hi] (a requirement's forbidden zone).  ``None`` is an open end."""
+    """A shaded band: ``axis="x"`` spans x in [lo, hi] (an integrator-off or gain-hold window),
+    ``axis="y"`` spans y in [lo, hi] (a requirement's forbidden zone).  ``None`` is an open end."""
 
     axis: str
     lo: float | None
     hi: float | None
     label: str = ""
-    kind: str = "info"  # "info" (neutral grey) or "forbidden" (red)
+    kind: str = "info"  # "info" (neutral grey), "hold" (blue: gains held) or "forbidden" (red)
 
 
 @dataclass(frozen=True)

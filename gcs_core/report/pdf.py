@@ -20,7 +20,7 @@ import math
 from pathlib import Path
 from xml.sax.saxutils import escape as _xml_escape
 
-from .model import STATUS_FAIL, STATUS_NOT_COMPUTED, STATUS_PASS, Figure, Report, Section, Table
+from .model import BAND_COLORS, STATUS_FAIL, STATUS_NOT_COMPUTED, STATUS_PASS, Figure, Report, Section, Table
 
 __all__ = ["render_pdf", "figure_to_pdf"]
 
@@ -111,7 +111,7 @@ def figure_to_pdf(fig: Figure, width_pt: float, height_pt: float) -> bytes:
                 y0, y1 = min(y0, ln.value - pad), max(y1, ln.value + pad)
         labelled = set()
         for b in fig.bands:
-            color = "#d62728" if b.kind == "forbidden" else "#7f7f7f"
+            color = BAND_COLORS.get(b.kind, BAND_COLORS["info"])
             label = _mpl(b.label) if b.label and b.label not in labelled else None
             labelled.add(b.label)
             if b.axis == "x":
