@@ -8,6 +8,8 @@ sampler, as a :class:`~gcs_core.model.statespace.StackedSS` block.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,13 +65,45 @@ def zoh_delay_parts(A, B, sample_s: float, delay_s: float = 0.0) -> ZOHDelayPart
         raise ValueError(f"sample_s must be > 0, got {sample_s!r}")
     if not delay_s >= 0:
         raise ValueError(f"delay_s must be ≥ 0, got {delay_s!r}")
+    key = _parts_key(A, B, T, float(delay_s))
+    parts = _PARTS_CACHE.get(key)
+    if parts is None:
+        parts = _zoh_delay_parts(A, B, T, float(delay_s))
+        _PARTS_CACHE[key] = parts
+        while len(_PARTS_CACHE) > _PARTS_CACHE_SIZE:
+            _PARTS_CACHE.popitem(last=False)
+    else:
+        _PARTS_CACHE.move_to_end(key)
+    return parts
+
+
+#: The last few sampled plants, keyed by the bytes of (A, B, T, τ): the plant does not change when
+#: only the controller does (the tuner's designs, a Q/R slider), and its ``expm`` is most of the
+#: sampled analysis.  The arrays of a cached result are read-only.
+_PARTS_CACHE: OrderedDict = OrderedDict()
+_PARTS_CACHE_SIZE = 4
+
+
+def _parts_key(A, B, T, delay_s) -> tuple:
+    h = hashlib.blake2b(digest_size=16)
+    for a in (A, B):
+        h.update(str(a.shape).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest(), T, delay_s
+
+
+def _zoh_delay_parts(A, B, T, delay_s) -> ZOHDelayParts:
     d, f = split_delay(delay_s, T)
     if f == 0.0:
         Phi, G_new = zoh_integrals(A, B, T)
-        return ZOHDelayParts(Phi, np.zeros_like(G_new), G_new, d, 0.0, T)
-    Phi_f, Gam_f = zoh_integrals(A, B, f * T)
-    Phi_r, G_new = zoh_integrals(A, B, (1.0 - f) * T)
-    return ZOHDelayParts(Phi_r @ Phi_f, Phi_r @ Gam_f, G_new, d, f, T)
+        G_old = np.zeros_like(G_new)
+    else:
+        Phi_f, Gam_f = zoh_integrals(A, B, f * T)
+        Phi_r, G_new = zoh_integrals(A, B, (1.0 - f) * T)
+        Phi, G_old = Phi_r @ Phi_f, Phi_r @ Gam_f
+    for a in (Phi, G_old, G_new):
+        a.flags.writeable = False
+    return ZOHDelayParts(Phi, G_old, G_new, d, f, T)
 
 
 def discretize_plant_zoh(plant: StackedSS, sample_s: float, delay_s: float = 0.0) -> DiscreteStackedSS:

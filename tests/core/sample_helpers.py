@@ -1,7 +1,7 @@
 """The shipped samples as their v1 form gives them: the first filter section only (the notch of
-schema_version 1), without the tuner's ``tune`` ranges.  The shipped files add the sections and
-ranges ``gcs tune`` searches (``docs/tuning.md``); tests written against the one-notch chain use
-this form."""
+schema_version 1), without the tuner's ``tune`` ranges and without the gain-hold window.  The
+shipped files add the sections, ranges and window of the tuned design loop (``docs/tuning.md``,
+``docs/sample-vehicle.md`` § 6b); tests written against the one-notch chain use this form."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ def one_notch_data(name: str) -> dict:
     """The sample's dict with its first section only, untuned."""
     data = json.loads(sample_path(name).read_text(encoding="utf-8"))
     data["filters"] = [{k: untuned(v) for k, v in data["filters"][0].items()}]
+    data["schedule"].pop("gain_hold", None)
     return data
 
 
