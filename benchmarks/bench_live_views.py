@@ -1,0 +1,192 @@
+"""Server time of the live views (issue 16 item 4), in process, no browser:
+
+    .venv/bin/python benchmarks/bench_live_views.py [--before REV] [--repeat 5] [--updates 15]
+
+1. **The Stability tab's first render** on the sample project, the way the server does it: the
+   session's state has the first design and no stability analysis (no tab showed it yet); the
+   tab's view is built (a job of the pool in the server), attached to a live Bokeh document
+   (Panel creates the models), then shown: the recompute chain analyses the design and the view
+   fills its sources.  Every document change is serialised as the ``PATCH-DOC`` message the
+   server sends (``bokeh.protocol``), and that is timed too.  Printed: build, attach (models +
+   their serialisation), analysis (design + stability), fill (the views' updates + their
+   serialisation), and the total, the median of ``--repeat`` fresh sessions.
+2. **An update with every view shown**: every tab's view built and shown in one document, a
+   performance run and a pinned design (so the Performance and Compare views have curves), then
+   ``--updates`` R changes: design, stability, views and the serialisation of the changes, median.
+
+``--before REV`` exports that commit (``git archive``, ``bench_startup.trees_to_measure``) and runs
+the same measurement on it in a subprocess of the same interpreter, so each figure is printed
+before and after with the ratio.  The machine's load average is printed with the figures.
+Targets (issue 16 item 4): first render < 500 ms, update ≤ 100 ms median.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _setup(tree: Path):
+    sys.path.insert(0, str(tree))
+    import panel as pn
+
+    pn.extension("tabulator", notifications=True)
+
+
+class PatchTimer:
+    """Collects the changes of a Bokeh document and serialises them as the server would: one
+    ``PATCH-DOC`` message per change (``ServerSession`` sends each event as it happens)."""
+
+    def __init__(self, doc):
+        from bokeh.protocol.messages.patch_doc import patch_doc
+
+        self.doc, self._create = doc, patch_doc.create
+        self.events: list = []
+        doc.on_change(lambda event: self.events.append(event))
+
+    def flush(self) -> float:
+        """Serialise the collected changes; returns the time [ms]."""
+        t0 = time.perf_counter()
+        for event in self.events:
+            self._create([event])
+        self.events.clear()
+        return (time.perf_counter() - t0) * 1e3
+
+
+def _live_document(root):
+    """``root`` (a Panel layout) in a Bokeh document, serialised once as the first page is."""
+    from bokeh.document import Document
+
+    doc = Document()
+    doc.add_root(root.get_root(doc))
+    doc.to_json()
+    doc.models.flush_synced()
+    return doc
+
+
+def first_render() -> dict:
+    """One Stability tab first render in a fresh session (see the module docstring) [ms]."""
+    import panel as pn
+
+    from app.state import ProjectState
+    from app.views.stability import StabilityView
+
+    s = ProjectState(want_stability=False)
+    s.load_default()
+    holder = pn.Column()
+    doc = _live_document(holder)
+    patches = PatchTimer(doc)
+    t0 = time.perf_counter()
+    view = StabilityView(state=s)
+    t1 = time.perf_counter()
+    holder.objects = [view]
+    t2 = time.perf_counter()
+    attach_ser = patches.flush()
+    t3 = time.perf_counter()
+    s.want_stability = True  # the tab change
+    view.show()  # no document: the chain runs synchronously, then the views update
+    t4 = time.perf_counter()
+    fill_ser = patches.flush()
+    assert s.stability is not None and s.timing, "the stability analysis did not run"
+    analysis = s.timing["design_ms"] + s.timing["stability_ms"]
+    shown = (t4 - t3) * 1e3
+    out = {"build": (t1 - t0) * 1e3, "attach": (t2 - t1) * 1e3 + attach_ser, "analysis": analysis,
+           "fill": shown - analysis + fill_ser}
+    out["total"] = sum(out.values())
+    return out
+
+
+def updates(n: int) -> dict:
+    """``n`` R changes with every view shown (see the module docstring) [ms], medians."""
+    import numpy as np
+
+    from app.layout import build_app
+
+    import panel as pn
+
+    app = build_app()
+    st = app._gcs_state
+    views = app._gcs_tabs.all_views()
+    doc = _live_document(pn.Column(app, *views))  # the tabs are dynamic: every view's models, explicitly
+    for v in views:
+        v.show()
+    st.run_performance(instants=[st.design_result.lq.t_design_s])
+    st.pin()
+    patches = PatchTimer(doc)
+    patches.flush()
+    rows = []
+    for R in np.geomspace(0.1, 2.0, n):
+        st.set_R(float(R))
+        ser = patches.flush()
+        t = st.timing
+        rows.append({"design": t["design_ms"], "stability": t["stability_ms"], "views": t["views_ms"],
+                     "serialise": ser, "total": t["total_ms"] + ser})
+    return {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+
+
+def measure(repeat: int, n_updates: int) -> dict:
+    first_render()  # warm: imports, numba kernels, the shared sample
+    renders = [first_render() for _ in range(repeat)]
+    out = {f"first render: {k}": statistics.median(r[k] for r in renders) for k in renders[0]}
+    out.update({f"update: {k}": v for k, v in updates(n_updates).items()})
+    out["load average"] = os.getloadavg()[0]
+    return out
+
+
+def measure_tree(tree: Path, repeat: int, n_updates: int) -> dict:
+    """:func:`measure` on ``tree`` in a fresh process of this interpreter."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    r = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--tree", str(tree), "--json",
+                        "--repeat", str(repeat), "--updates", str(n_updates)],
+                       env=env, cwd=tree, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"the measurement of {tree} failed:\n{r.stderr[-3000:]}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--before", metavar="REV", help="also measure this commit (e.g. main), same run")
+    ap.add_argument("--repeat", type=int, default=5, help="fresh sessions of the first render")
+    ap.add_argument("--updates", type=int, default=15, help="R changes with every view shown")
+    ap.add_argument("--tree", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.json:  # one tree, in this process
+        _setup(args.tree or ROOT)
+        print(json.dumps(measure(args.repeat, args.updates)))
+        return 0
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_startup import trees_to_measure
+
+    with tempfile.TemporaryDirectory(prefix="gcs-bench-views-") as work:
+        trees = trees_to_measure(args.before, Path(work))
+        res = {name: measure_tree(tree, args.repeat, args.updates) for name, tree in trees.items()}
+    names = list(res)
+    print(f"vls_pitch, in process, server time [ms], medians (first render of {args.repeat} fresh sessions, "
+          f"{args.updates} R changes with every view shown)"
+          + (f"; before = {args.before}, after = this tree" if args.before else ""))
+    print(f"{'':34s}" + "".join(f"{n:>10s}" for n in names) + ("     after/before" if len(names) == 2 else ""))
+    for key in res[names[-1]]:
+        vals = [res[n][key] for n in names]
+        line = f"{key:34s}" + "".join(f"{v:10.1f}" for v in vals)
+        if len(vals) == 2 and key != "load average" and vals[0] > 0:
+            line += f"     {vals[1] / vals[0]:6.2f}x"
+        print(line)
+    after = res["after"]
+    print(f"targets: Stability first render {after['first render: total']:.0f} ms (< 500); update with every view "
+          f"shown {after['update: total']:.0f} ms median (≤ 100)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
