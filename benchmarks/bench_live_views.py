@@ -10,7 +10,8 @@
    server sends (``bokeh.protocol``), and that is timed too.  Printed: build, attach (models +
    their serialisation), analysis (design + stability), fill (the views' updates + their
    serialisation), and the total, the median of ``--repeat`` fresh sessions.
-2. **An update with every view shown**: every tab's view built and shown in one document, a
+2. **An update with every view shown**: every tab's view built and shown (each in a document of its
+   own, as the visible tab of a session is), a
    performance run and a pinned design (so the Performance and Compare views have curves), then
    ``--updates`` R changes: design, stability, views and the serialisation of the changes, median.
 
@@ -116,17 +117,21 @@ def updates(n: int) -> dict:
     app = build_app()
     st = app._gcs_state
     views = app._gcs_tabs.all_views()
-    doc = _live_document(pn.Column(app, *views))  # the tabs are dynamic: every view's models, explicitly
+    # each view in a document of its own, with the sidebar in the first: in the server the tabs are
+    # dynamic (a session's document holds the visible tab only), and serialising a change costs
+    # in proportion to the models of its document
+    patches = [PatchTimer(_live_document(app))]
+    patches += [PatchTimer(_live_document(pn.Column(v))) for v in views[1:]]
     for v in views:
         v.show()
     st.run_performance(instants=[st.design_result.lq.t_design_s])
     st.pin()
-    patches = PatchTimer(doc)
-    patches.flush()
+    for p in patches:
+        p.flush()
     rows = []
     for R in np.geomspace(0.1, 2.0, n):
         st.set_R(float(R))
-        ser = patches.flush()
+        ser = sum(p.flush() for p in patches)
         t = st.timing
         rows.append({"design": t["design_ms"], "stability": t["stability_ms"], "views": t["views_ms"],
                      "serialise": ser, "total": t["total_ms"] + ser})

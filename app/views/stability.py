@@ -4,6 +4,8 @@ requirement bands and the failing instants in red; a time slider and jumps to ev
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import panel as pn
 from bokeh.events import Tap
@@ -21,7 +23,21 @@ from .base import TabView, bokeh, guarded, markdown
 MARGIN_CEILING_DB = 40.0
 MARGIN_CEILING_DEG = 180.0
 BIG = 1e6
+_CIRCLE_RAD = np.linspace(0.0, 2.0 * np.pi, 361)
+#: the unit circle of the z-plane map
+UNIT_CIRCLE = {"x": np.cos(_CIRCLE_RAD), "y": np.sin(_CIRCLE_RAD)}
 JUMP_PROMPT = "— an event or a worst case —"
+
+
+@functools.cache
+def _nichols_grid() -> dict:
+    """The Nichols grid's columns, computed once per process and shared by every session's view
+    (read-only arrays; each source gets its own lists)."""
+    grid = plots.nichols_grid()
+    for col in ("xs", "ys"):
+        for a in grid[col]:
+            a.flags.writeable = False
+    return grid
 
 
 def verdict_html(st: StabilityResult) -> str:
@@ -72,23 +88,12 @@ class StabilityView(TabView):
         plots.finish_legend(pz, "top_left")
         self.pz = pz
 
-        # --- z-plane (a sampled controller, controller.sample_s): closed-loop poles and the unit circle
+        # --- z-plane (a sampled controller, controller.sample_s): closed-loop poles and the unit circle.
+        # Its sources are filled with the others; the figure is built when first chosen (_show_plane).
         self.src_zpoles = plots.source("stab_z_poles", re=[], im=[], t=[])
         self.src_sel_zpoles = plots.source("stab_selected_z_poles", re=[], im=[])
-        zp = plots.time_figure("Closed-loop poles in the z-plane, all instants (colour = time)", "imaginary part",
-                               x_label="real part", height=360, match_aspect=True)
-        theta = np.linspace(0.0, 2.0 * np.pi, 361)
-        zp.line(np.cos(theta), np.sin(theta), line_color=palette.FAIL, line_width=1, line_alpha=0.7,
-                legend_label="unit circle |z| = 1")
-        zp.scatter("re", "im", source=self.src_zpoles, marker="x", size=6, line_color=cmap, legend_label="poles")
-        zp.scatter("re", "im", source=self.src_sel_zpoles, marker="x", size=12, line_width=3, color=palette.SELECTED,
-                   legend_label="selected instant")
-        # data ranges (the circle is always in them) so that match_aspect keeps the circle round
-        zp.x_range = DataRange1d(range_padding=0.08)
-        zp.y_range = DataRange1d(range_padding=0.08)
-        plots.finish_legend(zp, "top_left")
-        zp.visible = False
-        self.zp = zp
+        self.zp = None
+        self.zp_slot = pn.Column(sizing_mode="stretch_width", margin=0)
         self.plane = pn.widgets.RadioButtonGroup(options=["s-plane", "z-plane"], value="s-plane", visible=False,
                                                  css_classes=["gcs-stab-plane"], margin=(0, 5))
         self.plane.param.watch(guarded(s, "pole map")(lambda e: self._show_plane(e.new)), "value")
@@ -177,6 +182,9 @@ class StabilityView(TabView):
         self.ff = ff
         self._flex_renderers = []
         self._flex_worst_renderers = []
+        # one line per bending mode of the project, made with the figure: a renderer added once the
+        # figure is in a document makes Bokeh walk the whole document again (≈ 0.1 s a renderer)
+        self._add_flex_lines(self._project_modes())
         for f in (fg, fp):
             f.y_range = DataRange1d(renderers=[r for r in f.renderers if r.glyph.__class__.__name__ == "Line"],
                                     range_padding=0.1)
@@ -196,7 +204,7 @@ class StabilityView(TabView):
             value=s.want_mode_worst, css_classes=["gcs-mode-worst"], margin=(0, 5))
         self.mode_worst.param.watch(guarded(s, "mode boxes")(lambda e: s.set_mode_worst(e.new)), "value")
 
-        self.src_grid.data = plots.nichols_grid()
+        self.src_grid.data = {k: list(v) for k, v in _nichols_grid().items()}
         self._rl_cache = (None, None)
         self._nichols_cache: tuple[StabilityResult | None, NicholsData | None] = (None, None)
         self.watch(self._update, ["stability"])
@@ -206,7 +214,7 @@ class StabilityView(TabView):
             pn.Row(self.time, self.jump, sizing_mode="stretch_width"),
             self.verdict,
             self.digital_note,
-            pn.Row(bokeh(nic), pn.Column(self.plane, bokeh(pz), bokeh(zp), sizing_mode="stretch_width"),
+            pn.Row(bokeh(nic), pn.Column(self.plane, bokeh(pz), self.zp_slot, sizing_mode="stretch_width"),
                    sizing_mode="stretch_width"),
             pn.Row(pn.Column(bokeh(fg), bokeh(fp), bokeh(ff), self.mode_worst, self.margin_note,
                              sizing_mode="stretch_width"),
@@ -280,11 +288,7 @@ class StabilityView(TabView):
             bad = ~p.get(f"bend{j + 1}", np.ones(t.size, bool))
             fails_t += list(t[bad])
             fails_y += list(y[bad])
-        for j in range(len(self._flex_renderers) + 1, n + 1):
-            self.src_flex.data = {**{k: [] for k in data}}
-            self._flex_renderers.append(plots.line(self.ff, self.src_flex, "t", f"m{j}", f"bend{j}",
-                                                   f"mode {j}", color=palette.bend_color(j)))
-            plots.finish_legend(self.ff, "top_right")
+        self._add_flex_lines(n)
         for j in range(n + 1, len(self._flex_renderers) + 1):
             data[f"m{j}"] = np.full(t.size, np.nan)
         self.src_flex.data = data
@@ -324,6 +328,22 @@ class StabilityView(TabView):
         self.src_nic_design.data = {"phase": ph, "gain": g, "omega": w}
         self.src_zone.data = plots.nichols_exclusion_zones(self.state.project.requirements)
         self._update_selected()
+
+    def _project_modes(self) -> int:
+        """The number of bending modes the analysis of the current project has (the loop model's
+        rule: the database's modes when ``analysis.bending_modes`` is on)."""
+        s = self.state
+        if s.project is None or s.database is None or not s.project.analysis.bending_modes:
+            return 0
+        return int(s.database.n_bending)
+
+    def _add_flex_lines(self, n: int) -> None:
+        """The lines of modes up to ``n`` of the flex view that it does not have yet."""
+        for j in range(len(self._flex_renderers) + 1, n + 1):
+            self.src_flex.data = {"t": [], **{f"m{k}": [] for k in range(1, j + 1)}}
+            self._flex_renderers.append(plots.line(self.ff, self.src_flex, "t", f"m{j}", f"bend{j}",
+                                                   f"mode {j}", color=palette.bend_color(j)))
+            plots.finish_legend(self.ff, "top_right")
 
     def _update_flex_worst(self, st: StabilityResult) -> np.ndarray:
         """The worst-case bands of the flex view (one per mode with a box); returns the worst peaks."""
@@ -380,9 +400,30 @@ class StabilityView(TabView):
         self.pz.x_range.update(start=-r, end=0.3 * r)
         self.pz.y_range.update(start=-r, end=r)
 
+    def _z_plane_figure(self):
+        """The z-plane pole map (built on first show: most sessions never open it)."""
+        zp = plots.time_figure("Closed-loop poles in the z-plane, all instants (colour = time)", "imaginary part",
+                               x_label="real part", height=360, match_aspect=True)
+        cmap = {"field": "t", "transform": self.mapper}
+        zp.line(UNIT_CIRCLE["x"], UNIT_CIRCLE["y"], line_color=palette.FAIL, line_width=1, line_alpha=0.7,
+                legend_label="unit circle |z| = 1")
+        zp.scatter("re", "im", source=self.src_zpoles, marker="x", size=6, line_color=cmap, legend_label="poles")
+        zp.scatter("re", "im", source=self.src_sel_zpoles, marker="x", size=12, line_width=3, color=palette.SELECTED,
+                   legend_label="selected instant")
+        # data ranges (the circle is always in them) so that match_aspect keeps the circle round
+        zp.x_range = DataRange1d(range_padding=0.08)
+        zp.y_range = DataRange1d(range_padding=0.08)
+        plots.finish_legend(zp, "top_left")
+        return zp
+
     def _show_plane(self, plane: str) -> None:
-        self.pz.visible = plane == "s-plane"
-        self.zp.visible = plane == "z-plane"
+        z = plane == "z-plane"
+        if z and self.zp is None:
+            self.zp = self._z_plane_figure()
+            self.zp_slot.objects = [bokeh(self.zp)]
+        self.pz.visible = not z
+        if self.zp is not None:
+            self.zp.visible = z
 
     def _update_digital(self, st: StabilityResult) -> None:
         """The sampled-data views (controller.sample_s): sampled margins over the continuous ones,

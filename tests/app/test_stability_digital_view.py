@@ -45,7 +45,7 @@ def test_sampled_margins_over_the_continuous_ones(sampled):
 def test_z_plane_map_with_the_unit_circle(sampled):
     s, v = sampled
     d = s.stability.discrete
-    assert v.plane.visible and not v.zp.visible
+    assert v.plane.visible and (v.zp is None or not v.zp.visible)
     v.plane.value = "z-plane"
     assert v.zp.visible and not v.pz.visible
     z = np.asarray(v.src_zpoles.data["re"]) + 1j * np.asarray(v.src_zpoles.data["im"])
@@ -77,7 +77,7 @@ def test_nothing_sampled_for_a_continuous_controller():
     v.show()
     assert s.stability.discrete is None
     assert not any(r.visible for r in v._sampled_lines) and not v.plane.visible and not v.digital_note.visible
-    assert not v.zp.visible and v.pz.visible
+    assert v.zp is None and v.pz.visible
 
 
 @pytest.mark.parametrize("controller, text", [
