@@ -152,6 +152,12 @@ def _session(state: ProjectState, doc):
 
     def tab_changed(event):
         state.want_stability = TAB_NAMES[event.new] in STABILITY_TABS
+        if state.want_stability:
+            # the analysis starts now, in the pool, while the tab's view is built (on its first show)
+            try:
+                state.ensure_stability()
+            except InputError:  # a job limit: the view asks again when it is shown, and says so
+                pass
         _on_tab(state, lazy, event.old, event.new)
 
     tabs.param.watch(tab_changed, "active")

@@ -142,6 +142,8 @@ class ProjectState(param.Parameterized):
         self.timings: list[dict] = []
         self._notifier = notifier
         self._epoch = 0
+        #: whether the last request submitted to the recompute chain computes the stability analysis
+        self._stability_requested = False
         self._uploaded: dict[str, CoefficientTable] = {}
         self._doc = doc
         #: The session's jobs on the server pool (its quota; cancelled by ``close``).
@@ -610,6 +612,7 @@ class ProjectState(param.Parameterized):
         self._design_job.submit(DesignRequest(self._epoch, self.project, self.database, self.gain_edits,
                                               self.want_stability, time.perf_counter(),
                                               with_mode_worst=self.want_mode_worst))
+        self._stability_requested = self.want_stability
 
     def _design_updates(self, computed: DesignComputed) -> dict:
         """Apply a result of the chain (the design views update here); the timing comes back as
@@ -654,9 +657,11 @@ class ProjectState(param.Parameterized):
 
     def ensure_stability(self) -> None:
         """Turn the stability analysis on in the chain and compute it now if the current design has
-        none (the app turns it off while no visible tab needs it, see ``docs/app.md``)."""
+        none and the request in flight does not compute it (the app turns it off while no visible
+        tab needs it, see ``docs/app.md``)."""
         self.want_stability = True
-        if self.stability is None and self.design_result is not None:
+        if self.stability is None and self.design_result is not None and not (
+                self.pending and self._stability_requested):  # the request in flight computes it
             self.request_update()
 
     # ---------------------------------------------------------------------------- performance

@@ -1,6 +1,6 @@
 """Server time of the live views (issue 16 item 4), in process, no browser:
 
-    .venv/bin/python benchmarks/bench_live_views.py [--before REV] [--repeat 5] [--updates 15]
+    .venv/bin/python benchmarks/bench_live_views.py [--before REV] [--rounds 2] [--repeat 5] [--updates 15]
 
 1. **The Stability tab's first render** on the sample project, the way the server does it: the
    session's state has the first design and no stability analysis (no tab showed it yet); the
@@ -9,15 +9,17 @@
    fills its sources.  Every document change is serialised as the ``PATCH-DOC`` message the
    server sends (``bokeh.protocol``), and that is timed too.  Printed: build, attach (models +
    their serialisation), analysis (design + stability), fill (the views' updates + their
-   serialisation), and the total, the median of ``--repeat`` fresh sessions.
+   serialisation), and the total, the median of ``--repeat`` fresh sessions; and the process's CPU
+   time over the same steps (every thread: the analysis splits its kernels over the CPUs), which
+   the machine's load inflates less than the wall times.
 2. **An update with every view shown**: every tab's view built and shown (each in a document of its
    own, as the visible tab of a session is), a
    performance run and a pinned design (so the Performance and Compare views have curves), then
    ``--updates`` R changes: design, stability, views and the serialisation of the changes, median.
 
 ``--before REV`` exports that commit (``git archive``, ``bench_startup.trees_to_measure``) and runs
-the same measurement on it in a subprocess of the same interpreter, so each figure is printed
-before and after with the ratio.  The machine's load average is printed with the figures.
+the same measurement on it in a subprocess of the same interpreter, ``--rounds`` times in turn with
+this tree, so each figure is printed before and after with the ratio.  The machine's load average is printed with the figures.
 Targets (issue 16 item 4): first render < 500 ms, update ≤ 100 ms median.
 """
 
@@ -86,23 +88,28 @@ def first_render() -> dict:
     holder = pn.Column()
     doc = _live_document(holder)
     patches = PatchTimer(doc)
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     view = StabilityView(state=s)
     t1 = time.perf_counter()
     holder.objects = [view]
     t2 = time.perf_counter()
     attach_ser = patches.flush()
-    t3 = time.perf_counter()
+    c3, t3 = time.process_time(), time.perf_counter()
     s.want_stability = True  # the tab change
     view.show()  # no document: the chain runs synchronously, then the views update
     t4 = time.perf_counter()
     fill_ser = patches.flush()
+    c5 = time.process_time()
     assert s.stability is not None and s.timing, "the stability analysis did not run"
     analysis = s.timing["design_ms"] + s.timing["stability_ms"]
     shown = (t4 - t3) * 1e3
     out = {"build": (t1 - t0) * 1e3, "attach": (t2 - t1) * 1e3 + attach_ser, "analysis": analysis,
            "fill": shown - analysis + fill_ser}
     out["total"] = sum(out.values())
+    # CPU time of the process (every thread): what the render costs the server, whatever the load
+    out["CPU build + attach"] = (c3 - c0) * 1e3
+    out["CPU analysis + fill"] = (c5 - c3) * 1e3
+    out["CPU total"] = (c5 - c0) * 1e3
     return out
 
 
@@ -147,6 +154,16 @@ def measure(repeat: int, n_updates: int) -> dict:
     return out
 
 
+def measure_trees(trees: dict, rounds: int, repeat: int, n_updates: int) -> dict:
+    """:func:`measure_tree` on every tree, ``rounds`` times in turn (so that a change of the
+    machine's load hits every tree alike); the median of the rounds."""
+    runs = {name: [] for name in trees}
+    for _ in range(rounds):
+        for name, tree in trees.items():
+            runs[name].append(measure_tree(tree, repeat, n_updates))
+    return {name: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for name, rs in runs.items()}
+
+
 def measure_tree(tree: Path, repeat: int, n_updates: int) -> dict:
     """:func:`measure` on ``tree`` in a fresh process of this interpreter."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
@@ -163,6 +180,7 @@ def main() -> int:
     ap.add_argument("--before", metavar="REV", help="also measure this commit (e.g. main), same run")
     ap.add_argument("--repeat", type=int, default=5, help="fresh sessions of the first render")
     ap.add_argument("--updates", type=int, default=15, help="R changes with every view shown")
+    ap.add_argument("--rounds", type=int, default=2, help="fresh processes per tree, the trees in turn")
     ap.add_argument("--tree", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -175,10 +193,10 @@ def main() -> int:
 
     with tempfile.TemporaryDirectory(prefix="gcs-bench-views-") as work:
         trees = trees_to_measure(args.before, Path(work))
-        res = {name: measure_tree(tree, args.repeat, args.updates) for name, tree in trees.items()}
+        res = measure_trees(trees, args.rounds, args.repeat, args.updates)
     names = list(res)
-    print(f"vls_pitch, in process, server time [ms], medians (first render of {args.repeat} fresh sessions, "
-          f"{args.updates} R changes with every view shown)"
+    print(f"vls_pitch, in process, server time [ms], medians ({args.rounds} rounds of: first render of {args.repeat} "
+          f"fresh sessions, {args.updates} R changes with every view shown)"
           + (f"; before = {args.before}, after = this tree" if args.before else ""))
     print(f"{'':34s}" + "".join(f"{n:>10s}" for n in names) + ("     after/before" if len(names) == 2 else ""))
     for key in res[names[-1]]:

@@ -191,3 +191,32 @@ def test_a_view_in_a_live_document_sends_data_changes_only():
         if isinstance(e, ModelChangedEvent):
             assert not isinstance(e.new, Model) and not (
                 isinstance(e.new, (list, tuple)) and any(isinstance(x, Model) for x in e.new)), e.attr
+
+
+def test_the_stability_tab_first_show_analyses_once_while_its_view_is_built():
+    """On a real loop (the server's order): the tab change submits the analysis at once, the view
+    is built in the pool meanwhile, and its first show does not ask for a second one; the view ends
+    up showing that one analysis."""
+    import asyncio
+
+    from app.layout import TAB_NAMES, _session
+    from loop_doc import FakeDoc, run_loop, until
+
+    async def main():
+        s = ProjectState(doc=FakeDoc(asyncio.get_running_loop()), strict_paths=True, want_stability=False)
+        s.load_default()
+        await until(lambda: s.design_result is not None and not s.working)
+        app, _ = _session(s, s._doc)
+        tabs, lazy = app.select(pn.Tabs)[0], app._gcs_tabs
+        i = TAB_NAMES.index("Stability")
+        n0 = len(s.timings)
+        tabs.active = i
+        assert s.pending and lazy.views[i] is None, "the analysis starts before the view exists"
+        await until(lambda: lazy.views[i] is not None and s.stability is not None and not s.working)
+        await asyncio.sleep(0.2)  # a second request would be submitted by now
+        return s, lazy.views[i], len(s.timings) - n0
+
+    s, view, n_runs = run_loop(main)
+    assert n_runs == 1 and not s.pending
+    np.testing.assert_array_equal(view.src_m.data["t"], s.stability.t_s)
+    np.testing.assert_array_equal(view.src_m.data["pm"], np.minimum(np.abs(s.stability.pm_deg), 180.0))
