@@ -140,7 +140,9 @@ class FiltersView(TabView):
         self._syncing = False
         self._structure = None
         self._editors: list[SectionEditor] = []
-        self._response = (None, None, None)  # (project, (chain, H, ω, bands), coefficients) of the Bode
+        #: (inputs, (chain, H, ω, bands)) of the Bode plot (``_bode_inputs``), and the instant it shows
+        self._response = (None, None)
+        self._bode_shown = None
         # --- editor
         self.add_type = pn.widgets.Select(options=list(SECTION_TYPES), value="notch", width=110,
                                           css_classes=["gcs-filter-add-type"])
@@ -328,11 +330,24 @@ class FiltersView(TabView):
             self._syncing = False
         self._update_bode()
 
-    def _chain_response(self):
-        """(chain, H (n, m), ω (m,)) of the current project on the schedule grid, cached per project."""
+    def _bode_inputs(self) -> tuple:
+        """What the Bode plot depends on: the project without its ``lq`` (Q, R and the design
+        instant do not change the chain), the database and the schedule grid's table.  A Q/R
+        change leaves them equal, so the plot is neither recomputed nor re-sent."""
         s = self.state
-        project, coefficients = s.project, s.design_result.coefficients
-        if self._response[0] is not project or self._response[2] is not coefficients:
+        text = json.dumps({k: v for k, v in s.project.data.items() if k != "lq"}, sort_keys=True, default=repr)
+        return text, s.database, s.design_result.coefficients.t_s
+
+    @staticmethod
+    def _same_inputs(a, b) -> bool:
+        return (a is not None and b is not None and a[1] is b[1] and a[0] == b[0]
+                and np.array_equal(a[2], b[2]))
+
+    def _chain_response(self, inputs):
+        """(chain, H (n, m), ω (m,)) of the current project on the schedule grid, cached per ``inputs``."""
+        s = self.state
+        if not self._same_inputs(self._response[0], inputs):
+            project, coefficients = s.project, s.design_result.coefficients
             bands = mode_bands(coefficients, project.analysis.mode_dispersions)
             w_max = max([100.0] + [3.0 * b.hi for b in bands])
             spec = project.digital_controller
@@ -340,16 +355,21 @@ class FiltersView(TabView):
                 w_max = max(w_max, 1.2 * spec.nyquist_rad_s)
             w = np.logspace(math.log10(BODE_W_MIN), math.log10(w_max), BODE_POINTS)
             chain, H = chain_response(project, coefficients, w)
-            self._response = (project, (chain, H, w, bands), coefficients)
+            self._response = (inputs, (chain, H, w, bands))
         return self._response[1]
 
     def _update_bode(self, *_):
         s = self.state
         if s.project is None or s.design_result is None:
             return
-        chain, H, w, bands = self._chain_response()
+        inputs = self._bode_inputs()
+        chain, H, w, bands = self._chain_response(inputs)
         t = s.design_result.coefficients.t_s
         i = int(np.argmin(np.abs(t - self.instant.value)))
+        shown = (self._response[0], i)
+        if self._bode_shown is not None and self._bode_shown[0] is shown[0] and self._bode_shown[1] == i:
+            return  # the same inputs at the same instant: the plot already shows them
+        self._bode_shown = shown
         ti = float(t[i])
         self.src_t.data = {"x": [ti]}
         self.fm.title.text = f"Filter chain at t = {ti:g} s: magnitude"

@@ -220,3 +220,33 @@ def test_the_stability_tab_first_show_analyses_once_while_its_view_is_built():
     assert n_runs == 1 and not s.pending
     np.testing.assert_array_equal(view.src_m.data["t"], s.stability.t_s)
     np.testing.assert_array_equal(view.src_m.data["pm"], np.minimum(np.abs(s.stability.pm_deg), 180.0))
+
+
+def test_the_bode_plot_is_not_resent_on_a_q_r_change_and_follows_a_filter_edit():
+    """Q, R and the design instant do not change the filter chain: the Filters tab's Bode sources
+    are left as they are (no change sent); a filter edit replaces them with the new chain's."""
+    from bokeh.document import Document
+
+    s = ProjectState(doc=None, strict_paths=True)
+    s.load_default()
+    v = FiltersView(state=s)
+    v.show()
+    doc = Document()
+    doc.add_root(pn.Column(v).get_root(doc))
+    events = []
+    doc.on_change(events.append)
+    bode = {v.src_bode.id, v.src_sections.id, v.src_bands.id, v.src_nyquist.id, v.src_t.id}
+    mag0 = np.array(v.src_bode.data["mag_db"])
+    s.set_R(R_NEW)
+    s.set_design_time(float(s.design_result.t_s[30]))
+    assert s.design_result.lq.R == R_NEW
+    assert not [e for e in events if getattr(getattr(e, "model", None), "id", None) in bode]
+    assert [e for e in events if getattr(getattr(e, "model", None), "id", None) == v.src_m.id], "margins follow"
+    key, value = _filter_key(s)
+    s.set_filter_parameter(key, value)
+    assert not np.array_equal(v.src_bode.data["mag_db"], mag0)
+    fresh = FiltersView(state=s)
+    fresh.show()
+    for src in ("src_bode", "src_sections", "src_bands"):
+        for col, val in getattr(fresh, src).data.items():
+            _same_column(getattr(v, src).data[col], val, f"{src}.{col}")
