@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import copy
 import csv
+import dataclasses
 import functools
+import json
 import logging
 import threading
 import time
@@ -150,7 +152,7 @@ class ProjectState(param.Parameterized):
         self.jobs = jobs if jobs is not None else SessionJobs()
         kw = dict(doc=doc, jobs=self.jobs)
         self._load_job = Job(self, run_load, self._install, "loading", self._on_error, what="opening", **kw)
-        self._design_job = Job(self, compute_design, self._design_updates, "pending", self._on_error,
+        self._design_job = Job(self, _compute_design_shared, self._design_updates, "pending", self._on_error,
                                what="LQ design", wait_for_slot=True, on_wait=self._on_design_wait, **kw)
         self._pin_job = Job(self, compute_pin, self._pin_updates, "pin_running", self._on_error, what="pin", **kw)
         self._perf_job = Job(self, run_performance, self._perf_updates, "perf_running", self._on_error,
@@ -831,7 +833,8 @@ def _shared_sample(name: str):
     """The parsed sample ``name`` and its coefficient table, loaded on the first call and kept for
     the life of the process (re-read when a file of the sample changes).  The table's arrays are
     made read-only: sessions share it, and a write to it would be a bug that reaches them all.
-    The only module-level state of the app, and it is read-only."""
+    With the analysed designs of these tables (:func:`_compute_design_shared`), the only
+    module-level state of the app, and it is read-only."""
     path = sample_path(name)
     folder = path.parent
     stamp = tuple(sorted((f.name, f.stat().st_mtime_ns, f.stat().st_size) for f in folder.rglob("*") if f.is_file()))
@@ -843,6 +846,64 @@ def _shared_sample(name: str):
         table = _read_only(load_database(project))
         _samples[name] = (stamp, project, table)
         return project, table
+
+
+#: How many analysed designs of the shared samples the process keeps (least recently used out).
+SHARED_DESIGNS = 8
+_designs_lock = threading.Lock()
+_designs: dict = {}
+
+
+def _compute_design_shared(request: DesignRequest) -> DesignComputed:
+    """``compute_design(request)``, shared between sessions for a design of a shared sample
+    table without gain edits: the design and its stability analysis depend on the project's
+    document and that table only, so a session that shows the sample's design someone already
+    analysed (every visitor's first Stability tab) gets that result, read-only, instead of ≈ 0.2 s
+    of analysis.  The compute times of a shared result are those of its first computation; its
+    ``design_ms`` and ``stability_ms`` are 0 (nothing was computed)."""
+    table = request.database
+    with _samples_lock:
+        shared = any(sample[2] is table for sample in _samples.values())
+    if request.gain_edits or not shared:
+        return compute_design(request)
+    key = (json.dumps(request.project.data, sort_keys=True, default=repr), request.project.source, id(table),
+           request.with_stability, request.with_mode_worst)
+    with _designs_lock:
+        hit = _designs.pop(key, None)
+        if hit is not None:
+            _designs[key] = hit  # most recently used last
+    if hit is None or hit[0] is not table:
+        computed = compute_design(request)
+        if computed.stability_error:
+            return computed
+        hit = (table, _frozen(computed.design_result), _frozen(computed.stability))
+        with _designs_lock:
+            _designs[key] = hit
+            while len(_designs) > SHARED_DESIGNS:
+                del _designs[next(iter(_designs))]
+        return replace(computed, design_result=hit[1], stability=hit[2])
+    return DesignComputed(request.epoch, hit[1], hit[2], None, 0.0, 0.0, request.t_submit)
+
+
+def _frozen(obj, _seen=None):
+    """``obj`` with every numpy array reachable through its dataclass fields, tuples, lists and
+    dicts made read-only (a shared result: a write to it would reach every session)."""
+    _seen = set() if _seen is None else _seen
+    if obj is None or id(obj) in _seen:
+        return obj
+    _seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        obj.setflags(write=False)
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            _frozen(getattr(obj, f.name), _seen)
+    elif isinstance(obj, (tuple, list)):
+        for v in obj:
+            _frozen(v, _seen)
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            _frozen(v, _seen)
+    return obj
 
 
 def _read_only(table: CoefficientTable) -> CoefficientTable:

@@ -3,7 +3,9 @@
     .venv/bin/python benchmarks/bench_live_views.py [--before REV] [--rounds 2] [--repeat 5] [--updates 15]
 
 1. **The Stability tab's first render** on the sample project, the way the server does it: the
-   session's state has the first design and no stability analysis (no tab showed it yet); the
+   session's state has the first design and no stability analysis (no tab showed it yet) — the
+   sample's design as every session opens it, and ("own R") after an R change of its own, a
+   design no other session analysed; the
    tab's view is built (a job of the pool in the server), attached to a live Bokeh document
    (Panel creates the models), then shown: the recompute chain analyses the design and the view
    fills its sources.  Every document change is serialised as the ``PATCH-DOC`` message the
@@ -76,8 +78,9 @@ def _live_document(root):
     return doc
 
 
-def first_render() -> dict:
-    """One Stability tab first render in a fresh session (see the module docstring) [ms]."""
+def first_render(R: float | None = None) -> dict:
+    """One Stability tab first render in a fresh session (see the module docstring) [ms]; with
+    ``R``, the session first changes R (its own design: no other session analysed it)."""
     import panel as pn
 
     from app.state import ProjectState
@@ -85,6 +88,8 @@ def first_render() -> dict:
 
     s = ProjectState(want_stability=False)
     s.load_default()
+    if R is not None:
+        s.set_R(R)
     holder = pn.Column()
     doc = _live_document(holder)
     patches = PatchTimer(doc)
@@ -146,9 +151,11 @@ def updates(n: int) -> dict:
 
 
 def measure(repeat: int, n_updates: int) -> dict:
-    first_render()  # warm: imports, numba kernels, the shared sample
-    renders = [first_render() for _ in range(repeat)]
-    out = {f"first render: {k}": statistics.median(r[k] for r in renders) for k in renders[0]}
+    first_render()  # warm: imports, numba kernels, the shared sample (and its analysed design)
+    out = {}
+    for label, R in (("first render", None), ("first render, own R", 0.3)):
+        renders = [first_render(None if R is None else R + 0.01 * k) for k in range(repeat)]
+        out.update({f"{label}: {k}": statistics.median(r[k] for r in renders) for k in renders[0]})
     out.update({f"update: {k}": v for k, v in updates(n_updates).items()})
     out["load average"] = os.getloadavg()[0]
     return out
@@ -206,7 +213,8 @@ def main() -> int:
             line += f"     {vals[1] / vals[0]:6.2f}x"
         print(line)
     after = res["after"]
-    print(f"targets: Stability first render {after['first render: total']:.0f} ms (< 500); update with every view "
+    print(f"targets: Stability first render {after['first render: total']:.0f} ms, "
+          f"{after['first render, own R: total']:.0f} ms after an R change (< 500); update with every view "
           f"shown {after['update: total']:.0f} ms median (≤ 100)")
     return 0
 

@@ -206,6 +206,7 @@ class StabilityView(TabView):
 
         self.src_grid.data = {k: list(v) for k, v in _nichols_grid().items()}
         self._rl_cache = (None, None)
+        self._static_key = None
         self._nichols_cache: tuple[StabilityResult | None, NicholsData | None] = (None, None)
         self.watch(self._update, ["stability"])
         self.watch(self._update_selected, ["selected_time"])
@@ -274,11 +275,18 @@ class StabilityView(TabView):
             ceiling = MARGIN_CEILING_DEG if k == "pm" else MARGIN_CEILING_DB
             self.src_fail[k].data = {"t": t[fail], "y": finite_or(y, ceiling)[fail]}
         gm_req = max(req.get("gm_low_db", 0.0), req.get("gm_high_db", 0.0))
-        self.src_band["gm"].data = {"y0": [-BIG] if gm_req else [], "y1": [gm_req] if gm_req else []}
         pm_req = req.get("pm_deg")
-        self.src_band["pm"].data = {"y0": [-BIG] if pm_req else [], "y1": [pm_req] if pm_req else []}
         fl = req.get("flex_gain_db")
-        self.src_band["flex"].data = {"y0": [fl] if fl is not None else [], "y1": [BIG] if fl is not None else []}
+        # the requirement bands, the events and the exclusion zones change with the project's
+        # requirements and events only, not with Q, R or a filter: set (and sent) when they do
+        static = (repr(req), repr(self.state.project.requirements), tuple(design_result.events))
+        new_static = static != self._static_key
+        self._static_key = static
+        if new_static:
+            self.src_band["gm"].data = {"y0": [-BIG] if gm_req else [], "y1": [gm_req] if gm_req else []}
+            self.src_band["pm"].data = {"y0": [-BIG] if pm_req else [], "y1": [pm_req] if pm_req else []}
+            self.src_band["flex"].data = {"y0": [fl] if fl is not None else [],
+                                          "y1": [BIG] if fl is not None else []}
         n = st.n_modes
         data = {"t": t}
         fails_t, fails_y = [], []
@@ -301,7 +309,8 @@ class StabilityView(TabView):
             self.ff.y_range.update(start=max(lo, -100.0), end=min(hi, 60.0))
         self.src_fail["flex"].data = {"t": fails_t, "y": fails_y}
         self._update_digital(st)
-        self.src_events.data = plots.events_data(design_result.events)
+        if new_static:
+            self.src_events.data = plots.events_data(design_result.events)
         # verdict and jumps
         self.verdict.object = f"{verdict_html(st)} — {html_text(st.summary().split(';')[0])}"
         boxes = bool(self.state.project.analysis.mode_dispersions)
@@ -326,7 +335,8 @@ class StabilityView(TabView):
         # design-instant Nichols curve
         w, g, ph = self._nichols(st).at(t_design)
         self.src_nic_design.data = {"phase": ph, "gain": g, "omega": w}
-        self.src_zone.data = plots.nichols_exclusion_zones(self.state.project.requirements)
+        if new_static:
+            self.src_zone.data = plots.nichols_exclusion_zones(self.state.project.requirements)
         self._update_selected()
 
     def _project_modes(self) -> int:

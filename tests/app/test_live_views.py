@@ -250,3 +250,30 @@ def test_the_bode_plot_is_not_resent_on_a_q_r_change_and_follows_a_filter_edit()
     for src in ("src_bode", "src_sections", "src_bands"):
         for col, val in getattr(fresh, src).data.items():
             _same_column(getattr(v, src).data[col], val, f"{src}.{col}")
+
+
+def test_new_requirements_and_events_reach_the_stability_view():
+    """The requirement bands, events and exclusion zones are set only when they change: opening a
+    project with other requirements and events updates them like a freshly built view."""
+    import json
+
+    from gcs_core.samples import sample_path
+
+    s = ProjectState(doc=None, strict_paths=False)
+    s.load_default()
+    v = StabilityView(state=s)
+    v.show()
+    data = json.loads(sample_path("vls_pitch").read_text())
+    data["database"]["physical"] = str(sample_path("vls_pitch").parent / data["database"]["physical"])
+    req = data["requirements"]
+    req.update({k: float(req[k]) + 1.5 for k in ("gm_low_db", "pm_deg") if k in req})
+    events = data.setdefault("events", [])
+    events.append({"name": "extra event", "t_s": float(s.design_result.t_s[20])})
+    bands0 = dict(v.src_band["gm"].data), dict(v.src_zone.data), list(v.src_events.data["name"])
+    s.load_project_text(json.dumps(data))
+    fresh = StabilityView(state=s)
+    fresh.show()
+    assert (dict(v.src_band["gm"].data), dict(v.src_zone.data), list(v.src_events.data["name"])) != bands0
+    for name, src in _sources(fresh).items():
+        for col, val in src.data.items():
+            _same_column(_sources(v)[name].data[col], val, f"{name}.{col}")
