@@ -24,8 +24,10 @@ MARGIN_CEILING_DB = 40.0
 MARGIN_CEILING_DEG = 180.0
 BIG = 1e6
 _CIRCLE_RAD = np.linspace(0.0, 2.0 * np.pi, 361)
-#: the unit circle of the z-plane map
+#: the unit circle of the z-plane map (read-only: shared by every session's view)
 UNIT_CIRCLE = {"x": np.cos(_CIRCLE_RAD), "y": np.sin(_CIRCLE_RAD)}
+for _a in UNIT_CIRCLE.values():
+    _a.flags.writeable = False
 JUMP_PROMPT = "— an event or a worst case —"
 
 
