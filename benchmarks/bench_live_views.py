@@ -111,6 +111,7 @@ def first_render(R: float | None = None) -> dict:
     out = {"build": (t1 - t0) * 1e3, "attach": (t2 - t1) * 1e3 + attach_ser, "analysis": analysis,
            "fill": shown - analysis + fill_ser}
     out["total"] = sum(out.values())
+    out["views' part (build + attach + fill)"] = out["total"] - analysis
     # CPU time of the process (every thread): what the render costs the server, whatever the load
     out["CPU build + attach"] = (c3 - c0) * 1e3
     out["CPU analysis + fill"] = (c5 - c3) * 1e3
@@ -205,10 +206,11 @@ def main() -> int:
     print(f"vls_pitch, in process, server time [ms], medians ({args.rounds} rounds of: first render of {args.repeat} "
           f"fresh sessions, {args.updates} R changes with every view shown)"
           + (f"; before = {args.before}, after = this tree" if args.before else ""))
-    print(f"{'':34s}" + "".join(f"{n:>10s}" for n in names) + ("     after/before" if len(names) == 2 else ""))
+    width = max(len(k) for k in res[names[-1]]) + 2
+    print(f"{'':{width}s}" + "".join(f"{n:>10s}" for n in names) + ("     after/before" if len(names) == 2 else ""))
     for key in res[names[-1]]:
         vals = [res[n][key] for n in names]
-        line = f"{key:34s}" + "".join(f"{v:10.1f}" for v in vals)
+        line = f"{key:{width}s}" + "".join(f"{v:10.1f}" for v in vals)
         if len(vals) == 2 and key != "load average" and vals[0] > 0:
             line += f"     {vals[1] / vals[0]:6.2f}x"
         print(line)
