@@ -848,8 +848,9 @@ def _shared_sample(name: str):
         return project, table
 
 
-#: How many analysed designs of the shared samples the process keeps (least recently used out).
-SHARED_DESIGNS = 8
+#: How many analysed designs of the shared samples the process keeps (least recently used out;
+#: about 10 MB each on vls_pitch).
+SHARED_DESIGNS = 4
 _designs_lock = threading.Lock()
 _designs: dict = {}
 

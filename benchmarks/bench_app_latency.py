@@ -11,6 +11,8 @@
    and a check that every session shows the gains of its own R (no session sees another's design).
 
 Run: ``.venv/bin/python benchmarks/bench_app_latency.py [--sessions 10] [--drags 6]``.
+The Stability tab's first render and an update with every view shown, with the serialisation of
+the changes, before and after a commit: ``benchmarks/bench_live_views.py``.
 Targets: server compute < 250 ms, browser release → new gain plot < 1 s.
 """
 
