@@ -44,6 +44,9 @@ MAX_QALPHA = "#CC79A7"
 #: Integrator-off windows.
 INTEGRATOR_OFF = "#999999"
 INTEGRATOR_OFF_ALPHA = 0.18
+#: Gain-hold windows (``schedule.gain_hold``): the report's blue (``gcs_core.report.model.BAND_COLORS``).
+GAINS_HELD = "#1f77b4"
+GAINS_HELD_ALPHA = 0.15
 #: The pinned design on the Compare tab (drawn dashed in the same quantity colour) and the
 #: selected instant marker.
 PINNED_DASH = "dashed"

@@ -8,7 +8,7 @@ import io
 import numpy as np
 import panel as pn
 
-from gcs_core.design.gains import GAIN_COLUMNS, integrator_windows
+from gcs_core.design.gains import GAIN_COLUMNS, gain_hold_windows, integrator_windows
 
 from .. import palette
 from .. import plots
@@ -27,6 +27,7 @@ class GainsView(TabView):
         self.src_cap = {k: plots.source(f"gains_{k}_cap", t=[], y=[]) for k in ("KP", "KD")}
         self.src_edit = {k: plots.source(f"gains_{k}_edits", t=[], y=[]) for k in GAIN_COLUMNS}
         self.src_off = plots.source("gains_integrator_off", x0=[], x1=[])
+        self.src_hold = plots.source("gains_held", x0=[], x1=[])
         self.src_events = plots.source("gains_events", x=[], name=[], kind=[], label=[])
         self.src_qa = plots.source("gains_max_qalpha", x=[], name=[])
         figs = []
@@ -35,6 +36,8 @@ class GainsView(TabView):
             f = plots.time_figure(f"{k} against flight time", UNITS[k], x_range=xr, height=190)
             xr = xr or f.x_range
             plots.add_windows(f, self.src_off, label="integrator off" if k == "KP" else None)
+            plots.add_windows(f, self.src_hold, color=palette.GAINS_HELD, alpha=palette.GAINS_HELD_ALPHA,
+                              label="gains held" if k == "KP" else None)
             plots.add_events(f, self.src_events, self.src_qa, labels=k == "KP")
             if k in self.src_unc:
                 plots.line(f, self.src_unc[k], "t", "y", k, None, width=1, dash="dashed")
@@ -106,11 +109,13 @@ class GainsView(TabView):
             ts = [t for c, t, _ in edits if c == k]
             self.src_edit[k].data = {"t": ts, "y": list(np.interp(ts, g.t_s, getattr(g, k))) if ts else []}
         windows = integrator_windows(design_result)
+        held = gain_hold_windows(design_result)
         tq = self.state.max_qalpha_time
-        key = (id(design_result.database), str(windows), design_result.events, tq)
+        key = (id(design_result.database), str(windows), str(held), design_result.events, tq)
         if key != self._static_key:  # events, windows and max Qα only change with the project or database
             self._static_key = key
             self.src_off.data = plots.windows_data(windows)
+            self.src_hold.data = plots.windows_data(held)
             self.src_events.data = plots.events_data(design_result.events)
             self.src_qa.data = {"x": [tq] if tq is not None else [], "name": ["max Qα"] if tq is not None else []}
         self._update_table()
