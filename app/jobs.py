@@ -17,7 +17,7 @@ import logging
 import shlex
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from gcs_core.database import CoefficientTable
@@ -27,10 +27,11 @@ from gcs_core.limits import check_simulation
 from gcs_core.montecarlo import MonteCarloResult, run_montecarlo
 from gcs_core.pipeline import DesignResult, design
 from gcs_core.project import Project
-from gcs_core.report import ResultBundle, build_report, render
-from gcs_core.simulation import SimulationResult, parse_scenario, performance, simulate_batch
+from gcs_core.report.job import performance_request, report_files, report_on_cluster
+from gcs_core.simulation import SimulationResult, performance, simulate_batch
+from gcs_core.simulation.requests import performance_scenarios
 from gcs_core.stability import StabilityResult, analyze
-from gcs_core.stability.analysis import with_mode_worst_case
+from gcs_core.transport import design_inputs
 
 from .throttle import LatestWins
 
@@ -176,6 +177,7 @@ class DesignComputed:
     design_ms: float
     stability_ms: float
     t_submit: float = 0.0
+    gain_edits: tuple = ()  # the edits applied to design_result.gains
 
 
 def compute_design(request: DesignRequest) -> DesignComputed:
@@ -195,7 +197,7 @@ def compute_design(request: DesignRequest) -> DesignComputed:
             error = f"the stability analysis failed: {type(exc).__name__}: {exc}"
     t2 = time.perf_counter()
     return DesignComputed(request.epoch, design_result, stability, error, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
-                          request.t_submit)
+                          request.t_submit, tuple(request.gain_edits))
 
 
 # ------------------------------------------------------------------------------ pin (Compare)
@@ -235,6 +237,11 @@ class PerfRequest:
     scenarios: tuple  # names of project scenarios to run
     progress: Callable[[float], None] | None = None
     check: Callable[[], None] | None = None  # a check point: raises JobCancelled once the session is closed
+    gain_edits: tuple = ()  # the gain-table edits of design_result (a report built on a cluster redoes them)
+
+    def plain(self) -> dict:
+        """The request as plain data (``gcs_core.report.job.performance_request``)."""
+        return performance_request(self.instants, self.reference, self.amplitude_deg, self.duration_s, self.scenarios)
 
 
 @dataclass(frozen=True)
@@ -246,6 +253,7 @@ class PerfRun:
     kind: str
     sim: SimulationResult
     indexes: dict
+    request: "PerfRequest | None" = field(default=None, repr=False, compare=False)  # the run's request
 
 
 @dataclass(frozen=True)
@@ -257,26 +265,10 @@ class PerfRuns:
 
 
 def performance_specs(req: PerfRequest) -> list:
-    """``(kind, scenario)`` of every run of ``req``: the frozen-instant responses, then the project
-    scenarios by name (:class:`~gcs_core.simulation.Scenario`, parsed and checked)."""
-    specs = []
-    for t in req.instants:
-        ref = ({"type": "step", "amplitude_deg": req.amplitude_deg} if req.reference == "step"
-               else {"type": "ramp", "rate_deg_s": req.amplitude_deg})
-        specs.append(("instant", {"name": f"{req.reference} at t = {t:g} s", "reference": ref,
-                                  "frozen_time_s": float(t), "duration_s": float(req.duration_s)}, "duration [s]"))
-    project = req.design_result.project
-    by_name = {sc["name"]: sc for sc in project.scenarios}
-    for name in req.scenarios:
-        if name not in by_name:
-            raise InputError(f"no scenario '{name}' in the project", key="key 'scenarios'")
-        sc = by_name[name]
-        specs.append(("flight" if "frozen_time_s" not in sc else "instant", sc, f"scenario '{name}'"))
-    out = []
-    for kind, spec, key in specs:
-        scenario = parse_scenario(spec, project.source, f"scenarios[{spec['name']}]")
-        out.append((kind, scenario, key))
-    return out
+    """``(kind, scenario, key)`` of every run of ``req``: the frozen-instant responses, then the
+    project scenarios by name (``gcs_core.simulation.requests.performance_scenarios``)."""
+    return performance_scenarios(req.design_result.project, req.instants, req.reference, req.amplitude_deg,
+                                 req.duration_s, req.scenarios)
 
 
 def check_performance(req: PerfRequest) -> list:
@@ -305,7 +297,7 @@ def run_performance(req: PerfRequest) -> PerfRuns:
 
         sim = simulate_batch(req.design_result, scenario,
                              progress=prog if req.progress is not None or req.check is not None else None)
-        runs[scenario.name] = PerfRun(scenario.name, kind, sim, performance(sim, 0, project.requirements))
+        runs[scenario.name] = PerfRun(scenario.name, kind, sim, performance(sim, 0, project.requirements), req)
         if req.progress is not None:
             req.progress((k + 1) / n)
     return PerfRuns(req.design_result, runs)
@@ -314,13 +306,15 @@ def run_performance(req: PerfRequest) -> PerfRuns:
 # ------------------------------------------------------------------------------ report
 @dataclass(frozen=True)
 class ReportRequest:
-    """The design to report, its stability analysis (None: computed by the job) and the
-    performance runs to include."""
+    """The design to report (with its ``gain_edits``), its stability analysis (None: computed
+    by the job) and the performance runs to include."""
 
     design_result: DesignResult
     stability: StabilityResult | None
     runs: tuple  # PerfRun
     check: Callable[[], None] | None = None  # a check point: raises JobCancelled once the session is closed
+    gain_edits: tuple = ()
+    progress: Callable[[float], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -332,21 +326,30 @@ class ReportFiles:
 
 
 def build_report_files(req: ReportRequest) -> ReportFiles:
-    """The HTML and PDF design report."""
-    check = req.check or (lambda: None)
-    stability = req.stability
-    if stability is None:
-        stability = analyze(req.design_result)
-    elif stability.mode_worst is None:  # the live analysis skips the boxes; the report always has them
-        stability = with_mode_worst_case(stability, req.design_result.project,
-                                         frequency_range=req.design_result.project.analysis.frequency_range)
-    check()
-    sims = [r.sim for r in req.runs] or None
-    report = build_report(ResultBundle(req.design_result, stability, sims), compute=False)
-    files = {}
-    for fmt in REPORT_FORMATS:
-        check()
-        files[fmt] = render(report, fmt)
+    """The HTML and PDF design report: in process, or as one task of the Dask cluster of
+    ``app/cluster.py`` when one is named (the design's inputs, which analysis the session holds
+    and the performance request travel as plain data; the worker recomputes them)."""
+    from .cluster import dask_scheduler
+
+    scheduler = dask_scheduler()
+    if scheduler is None:
+        sims = [r.sim for r in req.runs]
+        files = report_files(req.design_result, req.stability, sims, check=req.check, progress=req.progress)
+        return ReportFiles(req.design_result, files)
+    requests = {id(r.request): r.request for r in req.runs}
+    if len(requests) > 1 or None in requests.values():
+        raise InputError("these performance runs come from several requests: run them again on the Performance tab "
+                         "to include them in a report built on the cluster")
+    performance = None
+    if requests:
+        perf = next(iter(requests.values()))
+        same = perf.design_result is req.design_result
+        performance = {"request": perf.plain(), "design": None if same else
+                       design_inputs(perf.design_result.project, perf.design_result.database, perf.gain_edits)}
+    inputs = design_inputs(req.design_result.project, req.design_result.database, req.gain_edits)
+    files = report_on_cluster(scheduler, inputs, mode_worst=None if req.stability is None
+                              else req.stability.mode_worst is not None, performance=performance,
+                              progress=req.progress, check=req.check)
     return ReportFiles(req.design_result, files)
 
 
@@ -365,6 +368,7 @@ class MCRequest:
     scenario: str | None
     cancel: threading.Event
     progress: Callable[[int, int], None] | None = None
+    gain_edits: tuple = ()  # the gain-table edits of design_result (a cluster's workers redo them)
 
 
 @dataclass(frozen=True)
@@ -386,12 +390,15 @@ class MCRun:
 def run_montecarlo_request(req: MCRequest) -> MCRun:
     """The Monte Carlo of a request on the session's own design (sessions run at once: no design
     shared through the core's per-process cache): in process, or on the Dask cluster of
-    ``app/cluster.py`` when one is named."""
+    ``app/cluster.py`` when one is named (the design's inputs travel as plain data, once; the
+    workers rebuild and re-validate the design)."""
     from .cluster import dask_scheduler
 
+    scheduler = dask_scheduler()
+    inputs = None if scheduler is None else design_inputs(req.project, req.design_result.database, req.gain_edits)
     result = run_montecarlo(req.project, runs=req.runs, seed=req.seed, chunk_size=req.chunk_size,
                             scenario=req.scenario, progress=req.progress, cancel=req.cancel,
-                            design_result=req.design_result, scheduler=dask_scheduler())
+                            design_result=req.design_result, scheduler=scheduler, design_inputs=inputs)
     return MCRun(req, result)
 
 
@@ -423,17 +430,24 @@ class TuneDone:
 
 
 def run_tune(req: TuneRequest) -> TuneDone:
-    """``gcs_core.tuning.tune`` with the request's progress and cancel, then the best design's
-    design and stability analysis (for the Compare tab)."""
-    from gcs_core.tuning import tune
+    """``gcs_core.tuning.job.tune_job`` with the request's progress and cancel (the search, then
+    the best design's design and stability analysis for the Compare tab): in process, or as one
+    task of the Dask cluster of ``app/cluster.py`` when one is named (the project and its
+    database travel as plain data; Cancel reaches the task within its poll interval)."""
+    from gcs_core.tuning.job import tune_job, tune_on_cluster
+
+    from .cluster import dask_scheduler
+
+    scheduler = dask_scheduler()
+    if scheduler is not None:
+        done = tune_on_cluster(scheduler, req.project, req.database, req.max_evals, progress=req.progress,
+                               cancel=req.cancel, check=req.check)
+        return TuneDone(req, done.result, done.design_result, done.stability)
 
     def cancelled() -> bool:
         if req.check is not None:
             req.check()  # a closed session: JobCancelled ends the job
         return req.cancel.is_set()
 
-    res = tune(req.project, max_evals=req.max_evals, progress=req.progress, cancel=cancelled, database=req.database)
-    if res.project is None:
-        return TuneDone(req, res, None, None)
-    design_result = design(res.project, req.database)
-    return TuneDone(req, res, design_result, analyze(design_result))
+    done = tune_job(req.project, req.database, req.max_evals, progress=req.progress, cancel=cancelled)
+    return TuneDone(req, done.result, done.design_result, done.stability)

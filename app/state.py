@@ -111,6 +111,7 @@ class ProjectState(param.Parameterized):
     report_design_result = param.ClassSelector(class_=DesignResult, default=None, allow_None=True,
                                                doc="the design the report files were built for")
     report_running = param.Boolean(default=False)
+    report_progress = param.Number(default=0.0, bounds=(0, 1), doc="progress of the report being built")
     pinned = param.ClassSelector(class_=Pinned, default=None, allow_None=True, doc="the pinned design (Compare)")
     gain_edits = param.Parameter(default=(), doc="user edits of the gain table: ((column, t_s, value), …)")
     saved_text = param.String(default="", doc="the project JSON as last saved or loaded")
@@ -142,6 +143,8 @@ class ProjectState(param.Parameterized):
         self.timings: list[dict] = []
         self._notifier = notifier
         self._epoch = 0
+        #: the gain edits applied to ``design_result`` (a job sent to a cluster redoes them)
+        self._design_edits: tuple = ()
         self._uploaded: dict[str, CoefficientTable] = {}
         self._doc = doc
         #: The session's jobs on the server pool (its quota; cancelled by ``close``).
@@ -618,6 +621,7 @@ class ProjectState(param.Parameterized):
             return {}
         t0 = time.perf_counter()
         design_result = computed.design_result
+        self._design_edits = computed.gain_edits
         sel = self.selected_time
         t = design_result.t_s
         if sel is None or not (t[0] - 1e-9 <= sel <= t[-1] + 1e-9):
@@ -675,7 +679,8 @@ class ProjectState(param.Parameterized):
             if not (t[0] - 1e-9 <= x <= t[-1] + 1e-9):
                 raise InputError(f"instant {x:g} s is outside the schedule [{t[0]:g}, {t[-1]:g}] s")
         request = PerfRequest(self.design_result, tuple(float(x) for x in instants), reference, float(amplitude_deg),
-                              float(duration_s), tuple(scenarios), self._progress_callback(), self.jobs.check)
+                              float(duration_s), tuple(scenarios), self._progress_callback(), self.jobs.check,
+                              self._design_edits)
         check_performance(request)  # the scenarios and the simulation limits, before any work
         self._perf_job.submit(request, prepare=lambda: setattr(self, "perf_progress", 0.0))
 
@@ -752,7 +757,8 @@ class ProjectState(param.Parameterized):
             self.mc_progress = 0.0
 
         self._mc_job.submit(MCRequest(self._epoch, design_result, project, spec.runs, spec.seed, spec.chunk_size,
-                                      scenario, event, lambda done, total: prog(done / total if total else 1.0)),
+                                      scenario, event, lambda done, total: prog(done / total if total else 1.0),
+                                      self._design_edits),
                             prepare=prepare)
 
     def cancel_montecarlo(self) -> None:
@@ -779,7 +785,9 @@ class ProjectState(param.Parameterized):
         if self.design_result is None:
             raise InputError("no design to report")
         runs = tuple(self.scenario_results.values())
-        self._report_job.submit(ReportRequest(self.design_result, self.stability, runs, self.jobs.check))
+        self._report_job.submit(ReportRequest(self.design_result, self.stability, runs, self.jobs.check,
+                                              self._design_edits, self._progress_callback("report_progress")),
+                                prepare=lambda: setattr(self, "report_progress", 0.0))
 
     def _report_updates(self, built: ReportFiles) -> dict:
         return {"report_files": built.files, "report_design_result": built.design_result}

@@ -1,5 +1,5 @@
-"""Report tab: build the HTML and PDF design report (``gcs_core.report``) in a worker thread,
-then download them."""
+"""Report tab: build the HTML and PDF design report (``gcs_core.report.job``) in a worker thread,
+or on the Dask cluster of ``app/cluster.py`` when one is named, then download them."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ class ReportView(TabView):
         self.build = pn.widgets.Button(name="Build the report (HTML + PDF)", button_type="primary", width=260,
                                        css_classes=["gcs-report-build"])
         self.build.on_click(guarded(s, "report")(lambda e: s.build_report()))
-        self.progress = pn.indicators.Progress(active=True, width=200, visible=False, margin=(15, 5))
+        self.progress = pn.indicators.Progress(value=0, max=100, width=200, visible=False, margin=(15, 5))
         self.html = pn.widgets.FileDownload(callback=guarded(s, "report")(lambda: self._file("html")),
                                             filename="report.html", label="Download HTML", disabled=True,
                                             width=170, css_classes=["gcs-report-html"])
@@ -26,7 +26,7 @@ class ReportView(TabView):
                                            filename="report.pdf", label="Download PDF", disabled=True, width=170,
                                            css_classes=["gcs-report-pdf"])
         self.info = markdown("", sizing_mode="stretch_width", name="report-info")
-        self.watch(self._update, ["report_files", "report_running", "design_result"])
+        self.watch(self._update, ["report_files", "report_running", "report_progress", "design_result"])
         self._update()
         self._layout = pn.Column(
             markdown("### Design report\nThe report holds the inputs, the LQ design, the gain table, the "
@@ -48,6 +48,7 @@ class ReportView(TabView):
         s = self.state
         files = s.report_files or {}
         self.progress.visible = bool(s.report_running)
+        self.progress.value = int(round(100 * s.report_progress))
         self.build.disabled = bool(s.report_running)
         self.html.disabled = "html" not in files
         self.pdf.disabled = "pdf" not in files

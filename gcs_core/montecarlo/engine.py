@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cluster import ENV_SCHEDULER, dask_client
+from ..cluster import is_cancelled as _is_cancelled
 from ..errors import InputError
 from ..io_utils import atomic_write_chunks, atomic_write_text, dump_json, loads_json_strict, write_error
 from ..limits import check_montecarlo_runs
@@ -45,9 +47,6 @@ RESULTS_FILE = "montecarlo.csv"
 SUMMARY_FILE = "montecarlo_summary.json"
 REPORT_FILE = "montecarlo_report.html"
 MANIFEST_FILE = "chunks/manifest.json"
-
-#: Environment variable giving the default Dask scheduler address of the CLI.
-ENV_SCHEDULER = "GCS_DASK_SCHEDULER"
 
 #: Index → "max" (larger is worse) or "min" (smaller is worse), for the worst cases.
 WORST_DIRECTION = {"max_nozzle_deg": "max", "time_saturated_s": "max", "max_attitude_error_deg": "max",
@@ -226,14 +225,6 @@ class _Writer:
 
 
 # ------------------------------------------------------------------------------------------
-def _is_cancelled(cancel) -> bool:
-    if cancel is None:
-        return False
-    if hasattr(cancel, "is_set"):
-        return bool(cancel.is_set())
-    return bool(cancel())
-
-
 def _iter_inprocess(tasks, cancel, design_result=None):
     for t in tasks:
         if _is_cancelled(cancel):
@@ -264,50 +255,47 @@ def _iter_processes(tasks, workers, cancel):
         ex.shutdown(wait=True, cancel_futures=True)
 
 
-def _iter_dask(tasks, scheduler, cancel, retries, fingerprint, design_result=None):
+def _iter_dask(tasks, scheduler, cancel, retries, fingerprint, design=None):
     """Chunks as Dask tasks, at most twice the cluster's threads (at least 8) submitted at once.
-    With ``design_result`` (the caller's own design: an app session's, with its uploaded
-    database or gain edits) that design is sent to the cluster once and every chunk runs on it;
-    without, each worker rebuilds the design from the project text and checks the input files."""
-    from distributed import Client, as_completed
+    With ``design`` (the caller's own design, or its plain inputs: an app session's, with its
+    uploaded database or gain edits) that is sent to the cluster once and every chunk runs on
+    it; without, each worker rebuilds the design from the project text and checks the input
+    files."""
+    from distributed import as_completed
 
     import uuid
 
-    own = isinstance(scheduler, str)
     tag = f"{fingerprint[:12]}-{uuid.uuid4().hex[:8]}"
-    client = Client(scheduler, timeout="30s") if own else scheduler
     live: set = set()
     tasks = iter(tasks)
+    with dask_client(scheduler) as client:
+        shared = None if design is None else client.scatter(design, hash=False)
 
-    shared = None if design_result is None else client.scatter(design_result, hash=False)
+        def submit(batch):
+            futs = [client.submit(run_chunk, t, shared, key=f"gcs-montecarlo-{tag}-{t.chunk}", retries=retries,
+                                  pure=False) for t in batch]
+            live.update(futs)
+            return futs
 
-    def submit(batch):
-        futs = [client.submit(run_chunk, t, shared, key=f"gcs-montecarlo-{tag}-{t.chunk}", retries=retries,
-                              pure=False) for t in batch]
-        live.update(futs)
-        return futs
-
-    try:
-        window = max(8, 2 * sum(client.nthreads().values()))
-        queue = as_completed(submit(islice(tasks, window)))
-        for f in queue:
-            live.discard(f)
-            yield f.result()
-            if _is_cancelled(cancel):
-                return
-            for g in submit(islice(tasks, 1)):
-                queue.add(g)
-    finally:
-        pending = [f for f in live if not f.done()]
-        if pending:
-            client.cancel(pending)
-        if own:
-            client.close()
+        try:
+            window = max(8, 2 * sum(client.nthreads().values()))
+            queue = as_completed(submit(islice(tasks, window)))
+            for f in queue:
+                live.discard(f)
+                yield f.result()
+                if _is_cancelled(cancel):
+                    return
+                for g in submit(islice(tasks, 1)):
+                    queue.add(g)
+        finally:
+            pending = [f for f in live if not f.done()]
+            if pending:
+                client.cancel(pending)
 
 
 def run_montecarlo(project, *, runs=None, seed=None, chunk_size=None, scenario=None, out=None,
                    scheduler=None, workers=None, resume=False, progress=None, cancel=None, retries=3,
-                   design_result=None, batch=False) -> MonteCarloResult:
+                   design_result=None, batch=False, design_inputs=None) -> MonteCarloResult:
     """Statistical simulation of the design of ``project`` (a :class:`~gcs_core.project.Project`).
 
     ``runs``, ``seed``, ``chunk_size``, ``scenario`` override the project's ``montecarlo``
@@ -321,7 +309,10 @@ def run_montecarlo(project, *, runs=None, seed=None, chunk_size=None, scenario=N
     returning True) stops after the current chunk(s), as does KeyboardInterrupt: the finished runs
     are kept and summarised.  ``design_result`` reuses an existing design (else the project is
     designed here, once); on a Dask cluster it is sent to the workers, so that the runs use that very
-    design (a session's uploaded database or gain edits included).  The run count obeys ``Limits.max_montecarlo_runs`` (a request of the
+    design (a session's uploaded database or gain edits included).  ``design_inputs`` (the plain
+    form of that design's inputs, ``gcs_core.transport.design_inputs``) is sent instead when
+    given: the workers rebuild and re-validate the design from it (the served app's way: no
+    object built from what a user typed reaches a worker).  The run count obeys ``Limits.max_montecarlo_runs`` (a request of the
     served app, the default) or, with ``batch``, ``max_montecarlo_runs_batch`` (``gcs montecarlo``).
     """
     from ..pipeline import design
@@ -343,7 +334,8 @@ def run_montecarlo(project, *, runs=None, seed=None, chunk_size=None, scenario=N
     tasks = (ChunkTask(text, base, project.source, settings, c, *spec.chunk_bounds(c), inputs)
              for c in range(spec.n_chunks) if c not in done)
     if scheduler is not None:
-        it = _iter_dask(tasks, scheduler, cancel, retries, fp, callers_design)
+        it = _iter_dask(tasks, scheduler, cancel, retries, fp,
+                        design_inputs if design_inputs is not None else callers_design)
     elif workers and workers > 1:
         it = _iter_processes(tasks, workers, cancel)
     else:

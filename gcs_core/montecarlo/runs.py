@@ -309,13 +309,40 @@ def simulate_chunk(design_result, spec: MonteCarloSpec, scenario, runs, *, batch
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, warnings
 
 
+def _design_of_inputs(inputs: dict):
+    """(project, design) rebuilt and validated from a session's plain design inputs
+    (``gcs_core.transport``), cached per worker process, one design at a time."""
+    from ..transport import design_from_inputs
+
+    h = hashlib.sha256(inputs["project"]["text"].encode())
+    h.update(repr(inputs.get("gain_edits", ())).encode())
+    db = inputs["database"]
+    for name in sorted(db["columns"]):
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(db["columns"][name], float).tobytes())
+    h.update(np.ascontiguousarray(db["t_s"], float).tobytes())
+    key = ("inputs", h.hexdigest())
+    hit = _CACHE.get(key)
+    if hit is None:
+        project, _, result = design_from_inputs(inputs)
+        hit = (project, result)
+        _CACHE.clear()
+        _CACHE[key] = hit
+    return hit
+
+
 def run_chunk(task: ChunkTask, design_result=None) -> dict:
     """Execute one chunk (the worker entry point): ``{"chunk", "columns", "warnings"}``.
 
-    ``design_result`` is the caller's design (in-process execution); a worker process rebuilds
-    it from the project text (cached per process, one project at a time).
+    ``design_result`` is the caller's design (in-process execution), or a session's design
+    inputs in their plain form (a dict of ``gcs_core.transport.design_inputs``: a Dask worker
+    rebuilds and re-validates the project, its database and its gain edits, once per process);
+    without either a worker process rebuilds the design from the project text (cached per
+    process, one project at a time).
     """
-    if design_result is not None:
+    if isinstance(design_result, dict):
+        project, design_result = _design_of_inputs(design_result)
+    elif design_result is not None:
         project = design_result.project
     else:
         project, design_result = _project_and_design(task.project_text, task.base_dir, task.source, task.inputs)

@@ -7,8 +7,6 @@ analysed directly, and the tuner's own ``TuneResult``."""
 
 from __future__ import annotations
 
-import asyncio
-
 import numpy as np
 import pytest
 
@@ -18,12 +16,9 @@ from gcs_core.stability import analyze
 
 from app.state import ProjectState
 from app.views.filters import FiltersView
-from loop_doc import FakeDoc, run_loop, until
-from synthetic import DELETE
+from loop_doc import run_loop, until
+from tuning_session import OVER, tuning
 
-NOTCH = {"type": "notch", "name": "notch1", "omega_rad_s": {"value": 20.0, "tune": {"min": 16.0, "max": 26.0}},
-         "zeta_zero": 0.05, "zeta_pole": {"value": 0.5, "tune": {"min": 0.2, "max": 0.9}}}
-OVER = {"schema_version": 2, "notch": DELETE, "filters": [NOTCH]}
 
 
 def test_tune_progress_pin_and_adopt_undoable(project_file):
@@ -75,22 +70,6 @@ def test_tune_without_result_cannot_be_pinned_or_adopted(project_file):
         with pytest.raises(InputError, match="max evaluations"):
             s.tune(max_evals=bad)
     assert s.tune_done is None and not s.tune_running
-
-
-async def tuning(path, designs: int, stop) -> tuple:
-    """On the loop: open ``path``, start a tuner of at most ``designs`` designs, wait for two
-    progress reports, then ``stop(state)`` (an awaitable that returns once the tuner is gone);
-    returns (state, progress reports)."""
-    s = ProjectState(doc=FakeDoc(asyncio.get_running_loop()), strict_paths=True)
-    s.load_project_file(path)
-    await until(lambda: s.project is not None and not s.working)
-    seen = []
-    s.param.watch(lambda e: seen.append(e.new), "tune_progress")
-    s.tune(max_evals=designs)
-    assert s.tune_running
-    await until(lambda: len(seen) >= 2, timeout_s=120)
-    await stop(s)
-    return s, seen
 
 
 def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_file):
