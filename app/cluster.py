@@ -1,11 +1,14 @@
-"""The Dask cluster the served app sends its Monte Carlo runs to, if any.
+"""The Dask cluster the served app sends its Monte Carlo runs, its tuner and its report builds
+to, if any (``docs/app.md`` § "The app on a Dask cluster").
 
 ``GCS_DASK_SCHEDULER`` (the variable ``gcs montecarlo`` reads too) or ``--dask-scheduler ADDRESS``
-after ``panel serve app --args`` names the scheduler (``tcp://host:8786``).  Without either the
-runs stay in the server's own job pool.  Each Monte Carlo of a session then runs on the
-cluster, on that session's own design (sent to the workers once: its uploaded database and gain
-edits included, so the results are those of an in-process run); progress and Cancel work as
-in-process (``gcs_core.montecarlo.engine``).
+after ``panel serve app --args`` names the scheduler (``tcp://host:8786``).  Without either these
+jobs stay in the server's own job pool.  With one, a session's Monte Carlo chunks, its tuner
+(one task for the whole search) and its report (one task) run on the cluster, on that session's
+own design: its inputs travel as plain data (``gcs_core.transport``: the project JSON, the
+database's arrays, the gain edits) and the workers re-validate them, so the results are those of
+an in-process run; progress and Cancel work as in-process (``gcs_core.cluster.run_task``,
+``gcs_core.montecarlo.engine``).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 import os
 import sys
 
-from gcs_core.montecarlo.engine import ENV_SCHEDULER
+from gcs_core.cluster import ENV_SCHEDULER
 
 __all__ = ["dask_scheduler", "ARG"]
 

@@ -152,8 +152,8 @@ def run_task(scheduler, fn: Callable, *args, what: str, progress: Callable[[Any]
             try:
                 return future.result()
             except KilledWorker as exc:
-                raise ClusterError(f"the Dask cluster at {address} lost the worker running the {what} "
-                                   f"too many times ({type(exc).__name__}); your work is kept") from None
+                raise ClusterError(f"the Dask cluster at {address} lost the worker running the {what} (the "
+                                   f"scheduler gave up on the task: {type(exc).__name__}); your work is kept") from None
         except BaseException:
             with contextlib.suppress(Exception):
                 event.set()

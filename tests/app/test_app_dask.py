@@ -351,3 +351,27 @@ def test_a_scheduler_that_does_not_answer_is_one_notification_and_the_work_stays
     assert all("\n" not in m[1] for m in errors)
     assert (s.project, s.design_result) == before and s.tune_done is None and s.report_files == {}
     assert not s.working and not s.tune_running and not s.report_running
+
+
+def test_a_worker_lost_under_the_tuner_is_one_notification_and_the_work_stays(project_file, monkeypatch):
+    """A cluster that gives up on a task whose worker died (``allowed-failures`` 0: at once) ends
+    the Tune job with one line naming the cluster; the session's design stays, nothing is applied."""
+    import os
+
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                     dashboard_address=None) as fragile, distributed.Client(fragile) as client:
+        monkeypatch.setenv("GCS_DASK_SCHEDULER", fragile.scheduler_address)
+
+        async def kill(s):
+            before = (s.project, s.design_result)
+            client.run(os._exit, 1, on_error="ignore")  # the worker process running the search dies
+            await until(lambda: not s.tune_running, timeout_s=120)
+            assert (s.project, s.design_result) == before
+
+        s, seen = run_loop(lambda: tuning(project_file(OVER), 400, kill))
+    errors = [m[1] for m in s.messages if m[0] == "error"]
+    assert len(errors) == 1 and "lost the worker running the tuner" in errors[0] and "\n" not in errors[0], s.messages
+    assert s.tune_done is None and not s.working
