@@ -39,7 +39,7 @@ from app.cluster import dask_scheduler  # noqa: E402
 from app.state import ProjectState  # noqa: E402
 from loop_doc import run_loop, until  # noqa: E402
 from test_montecarlo_state import SCENARIOS, SECTION, assert_same_columns  # noqa: E402
-from tuning_session import OVER, tuning  # noqa: E402
+from tuning_session import OVER, cancelled_tuning, tuning  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -156,18 +156,8 @@ def _idle(client) -> bool:
 def test_cancel_stops_the_tuner_on_the_cluster_and_keeps_the_best(cluster, project_file, monkeypatch):
     monkeypatch.setenv("GCS_DASK_SCHEDULER", cluster.scheduler_address)
 
-    async def cancel(s):
-        s.cancel_tune()
-        await until(lambda: not s.tune_running, timeout_s=120)
-
     with distributed.Client(cluster) as client:
-        s, seen = run_loop(lambda: tuning(project_file(OVER), 400, cancel))
-        done = s.tune_done
-        assert done is not None and done.result.cancelled
-        assert seen[-1].evaluations < 400 and len(done.result.history) == seen[-1].evaluations
-        assert done.design_result is not None and np.isfinite(done.result.violation)
-        assert any(m[0] in ("warning", "success") and "cancelled" in m[1] for m in s.messages), s.messages
-        assert not s.working, [job.scheduler.busy for job in s._jobs]
+        cancelled_tuning(project_file(OVER))
         assert _idle(client), client.processing()  # the task returned: nothing left on the cluster
 
 

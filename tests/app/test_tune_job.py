@@ -17,7 +17,7 @@ from gcs_core.stability import analyze
 from app.state import ProjectState
 from app.views.filters import FiltersView
 from loop_doc import run_loop, until
-from tuning_session import OVER, tuning
+from tuning_session import OVER, cancelled_tuning, tuning
 
 
 
@@ -73,17 +73,7 @@ def test_tune_without_result_cannot_be_pinned_or_adopted(project_file):
 
 
 def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_file):
-    async def cancel(s):
-        s.cancel_tune()
-        await until(lambda: not s.tune_running, timeout_s=120)
-
-    s, seen = run_loop(lambda: tuning(project_file(OVER), 400, cancel))
-    done = s.tune_done
-    assert done is not None and done.result.cancelled
-    assert seen[-1].evaluations < 400 and len(done.result.history) == seen[-1].evaluations
-    assert done.design_result is not None and np.isfinite(done.result.violation)
-    assert any(m[0] in ("warning", "success") and "cancelled" in m[1] for m in s.messages), s.messages
-    assert not s.working
+    cancelled_tuning(project_file(OVER))
 
 
 def test_a_closed_session_stops_its_tuner(project_file):

@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import asyncio
 
+import numpy as np
+
 from app.state import ProjectState
-from loop_doc import FakeDoc, until
+from loop_doc import FakeDoc, run_loop, until
 from synthetic import DELETE
 
 NOTCH = {"type": "notch", "name": "notch1", "omega_rad_s": {"value": 20.0, "tune": {"min": 16.0, "max": 26.0}},
@@ -29,3 +31,22 @@ async def tuning(path, designs: int, stop) -> tuple:
     await until(lambda: len(seen) >= 2, timeout_s=120)
     await stop(s)
     return s, seen
+
+
+def cancelled_tuning(path) -> ProjectState:
+    """A tuner of at most 400 designs on ``path``, cancelled after two progress reports: the
+    checks every executor of the job must pass (the best design so far kept, every design
+    reported, a notification saying so, the session idle); returns the state."""
+
+    async def cancel(s):
+        s.cancel_tune()
+        await until(lambda: not s.tune_running, timeout_s=120)
+
+    s, seen = run_loop(lambda: tuning(path, 400, cancel))
+    done = s.tune_done
+    assert done is not None and done.result.cancelled
+    assert seen[-1].evaluations < 400 and len(done.result.history) == seen[-1].evaluations
+    assert done.design_result is not None and np.isfinite(done.result.violation)
+    assert any(m[0] in ("warning", "success") and "cancelled" in m[1] for m in s.messages), s.messages
+    assert not s.working, [job.scheduler.busy for job in s._jobs]
+    return s
