@@ -21,7 +21,7 @@ import contextlib
 import uuid
 from typing import Any, Callable
 
-__all__ = ["ENV_SCHEDULER", "ClusterError", "TaskChannel", "dask_client", "run_task", "is_cancelled"]
+__all__ = ["ENV_SCHEDULER", "ClusterError", "TaskChannel", "dask_client", "run_task", "is_cancelled", "result_of"]
 
 #: Environment variable giving the Dask scheduler address (``gcs montecarlo``, the served app).
 ENV_SCHEDULER = "GCS_DASK_SCHEDULER"
@@ -64,6 +64,19 @@ def dask_client(scheduler, timeout: float | None = None):
         yield client
     finally:
         client.close()
+
+
+def result_of(future, client, what: str):
+    """``future.result()``; a task whose workers died until the scheduler gave up on it
+    (``KilledWorker``) is a :class:`ClusterError` naming the scheduler and ``what``."""
+    from distributed.scheduler import KilledWorker
+
+    try:
+        return future.result()
+    except KilledWorker as exc:
+        address = getattr(getattr(client, "scheduler", None), "address", None) or "?"
+        raise ClusterError(f"the Dask cluster at {address} lost the worker running the {what} (the "
+                           f"scheduler gave up on the task: {type(exc).__name__}); your work is kept") from None
 
 
 class TaskChannel:
@@ -116,14 +129,11 @@ def run_task(scheduler, fn: Callable, *args, what: str, progress: Callable[[Any]
     they are; a lost worker or an unreachable scheduler is a :class:`ClusterError` naming
     ``what``."""
     from distributed import Event, Queue, wait
-    from distributed.scheduler import KilledWorker
 
     tag = uuid.uuid4().hex[:12]
     slug = what.replace(" ", "-")
     channel = TaskChannel(f"gcs-{slug}-progress-{tag}", f"gcs-{slug}-cancel-{tag}")
     with dask_client(scheduler) as client:
-        address = getattr(client, "scheduler", None)
-        address = getattr(address, "address", None) or str(scheduler)
         queue = Queue(channel.queue, client=client)
         event = Event(channel.event, client=client)
         future = client.submit(fn, *args, channel, key=f"gcs-{slug}-{tag}", pure=False)
@@ -149,11 +159,7 @@ def run_task(scheduler, fn: Callable, *args, what: str, progress: Callable[[Any]
                     stopping = True
             drain()  # a task's puts are acknowledged before it returns: nothing is left in flight
             finished = True
-            try:
-                return future.result()
-            except KilledWorker as exc:
-                raise ClusterError(f"the Dask cluster at {address} lost the worker running the {what} (the "
-                                   f"scheduler gave up on the task: {type(exc).__name__}); your work is kept") from None
+            return result_of(future, client, what)
         except BaseException:
             with contextlib.suppress(Exception):
                 event.set()

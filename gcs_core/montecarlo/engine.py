@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cluster import ENV_SCHEDULER, dask_client
+from ..cluster import ENV_SCHEDULER, dask_client, result_of
 from ..cluster import is_cancelled as _is_cancelled
 from ..errors import InputError
 from ..io_utils import atomic_write_chunks, atomic_write_text, dump_json, loads_json_strict, write_error
@@ -282,7 +282,7 @@ def _iter_dask(tasks, scheduler, cancel, retries, fingerprint, design=None):
             queue = as_completed(submit(islice(tasks, window)))
             for f in queue:
                 live.discard(f)
-                yield f.result()
+                yield result_of(f, client, "Monte Carlo")
                 if _is_cancelled(cancel):
                     return
                 for g in submit(islice(tasks, 1)):

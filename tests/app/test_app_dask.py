@@ -343,21 +343,31 @@ def test_a_scheduler_that_does_not_answer_is_one_notification_and_the_work_stays
     assert not s.working and not s.tune_running and not s.report_running
 
 
-def test_a_worker_lost_under_the_tuner_is_one_notification_and_the_work_stays(project_file, monkeypatch):
-    """A cluster that gives up on a task whose worker died (``allowed-failures`` 0: at once) ends
-    the Tune job with one line naming the cluster; the session's design stays, nothing is applied."""
-    import os
-
+@pytest.fixture(scope="module")
+def fragile():
+    """A cluster that gives up on a task at once when its worker dies (``allowed-failures`` 0)."""
     import dask
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
             distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                     dashboard_address=None) as fragile, distributed.Client(fragile) as client:
-        monkeypatch.setenv("GCS_DASK_SCHEDULER", fragile.scheduler_address)
+                                     dashboard_address=None) as c:
+        yield c
 
+
+def _kill_worker(client) -> None:
+    import os
+
+    client.run(os._exit, 1, on_error="ignore")  # the worker process dies (its nanny starts another)
+
+
+def test_a_worker_lost_under_the_tuner_is_one_notification_and_the_work_stays(fragile, project_file, monkeypatch):
+    """The cluster gives up on the search whose worker died: the Tune job ends with one line naming
+    the cluster; the session's design stays, nothing is applied."""
+    monkeypatch.setenv("GCS_DASK_SCHEDULER", fragile.scheduler_address)
+    with distributed.Client(fragile) as client:
         async def kill(s):
             before = (s.project, s.design_result)
-            client.run(os._exit, 1, on_error="ignore")  # the worker process running the search dies
+            _kill_worker(client)
             await until(lambda: not s.tune_running, timeout_s=120)
             assert (s.project, s.design_result) == before
 
@@ -365,3 +375,23 @@ def test_a_worker_lost_under_the_tuner_is_one_notification_and_the_work_stays(pr
     errors = [m[1] for m in s.messages if m[0] == "error"]
     assert len(errors) == 1 and "lost the worker running the tuner" in errors[0] and "\n" not in errors[0], s.messages
     assert s.tune_done is None and not s.working
+
+
+def test_a_worker_lost_under_a_monte_carlo_is_a_cluster_error(fragile, project_file):
+    from gcs_core.cluster import ClusterError
+    from gcs_core.montecarlo import run_montecarlo
+
+    s = _state(project_file)
+    project = s.design_result.project.updated("montecarlo", dict(SECTION, runs=24, chunk_size=2))
+    with distributed.Client(fragile) as client:
+        killed = []
+
+        def progress(done, total):  # after the first chunk, while the next ones are in flight
+            if done and not killed:
+                killed.append(done)
+                _kill_worker(client)
+
+        with pytest.raises(ClusterError, match="lost the worker running the Monte Carlo") as err:
+            run_montecarlo(project, scheduler=client, progress=progress, design_result=s.design_result,
+                           design_inputs=design_inputs(project, s.database, s.gain_edits))
+    assert killed and "\n" not in str(err.value)
