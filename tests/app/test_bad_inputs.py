@@ -43,6 +43,13 @@ def _project_text(**changes) -> str:
     return json.dumps(data)
 
 
+def _with_R(literal: str) -> str:
+    """The sample's project text with the JSON literal ``literal`` (NaN, Infinity) as lq.R."""
+    text, n = re.subn(r'"R": [0-9.eE+-]+', f'"R": {literal}', _project_text(), count=1)
+    assert n == 1
+    return text
+
+
 def _upload_db(data: bytes, name: str):
     return lambda s: s.upload_database(data, name)
 
@@ -74,8 +81,8 @@ CASES = [
         zip_bytes({"trajectory.csv": "0" * (current_limits().max_database_bytes + 10)}), "bomb.zip"),
      ["bomb.zip", "expands", "GCS_MAX_DATABASE_BYTES"]),
     ("json: syntax error", _upload_project('{"name": ', "p.json"), ["p.json", "invalid JSON", "line 1"]),
-    ("json: NaN", _upload_project(_project_text().replace('"R": 0.4', '"R": NaN')), ["p.json", "NaN"]),
-    ("json: Infinity", _upload_project(_project_text().replace('"R": 0.4', '"R": Infinity')),
+    ("json: NaN", _upload_project(_with_R("NaN")), ["p.json", "NaN"]),
+    ("json: Infinity", _upload_project(_with_R("Infinity")),
      ["p.json", "Infinity"]),
     ("json: 10^5-deep nesting", _upload_project("[" * 100_000 + "]" * 100_000), ["p.json", "GCS_MAX_JSON_DEPTH"]),
     ("json: a 3 MiB string", _upload_project('{"name": "' + "x" * (3 * 2**20) + '"}'),

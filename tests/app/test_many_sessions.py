@@ -26,6 +26,14 @@ GAINS_TAB = 3  # "Gain tables" in app.layout.TAB_NAMES
 WAIT_S = 180.0
 
 
+def sample_R() -> float:
+    """The default sample's R (read from the file: the oracle follows the shipped sample)."""
+    from gcs_core.project import load_project
+    from gcs_core.samples import sample_path
+
+    return float(load_project(sample_path("vls_pitch")).data["lq"]["R"])
+
+
 def kp0_of(R_values) -> dict:
     """{R: KP[0] of the core's design of the default sample with that R} (the oracle)."""
     from gcs_core.pipeline import design, load_database
@@ -71,7 +79,7 @@ def run_sessions(url: str, n: int, changes: int) -> None:
     """``n`` sessions tune at once, session k over its own R values; each must see only its own."""
     xs = [[-0.8 + 1.2 * (k + n * j) / (n * changes) for j in range(changes)] for k in range(n)]
     oracle = kp0_of(10.0 ** x for row in xs for x in row)
-    initial = kp0_of([0.4])[0.4]  # the sample's R
+    initial = kp0_of([sample_R()])[sample_R()]
 
     async def main():
         sessions = [await open_on_gains(url) for _ in range(n)]
@@ -112,7 +120,7 @@ def test_a_session_opens_with_the_first_tab_and_builds_a_tab_when_first_shown(wa
                 await s.close()
 
         kp = run_loop(main)
-    assert math.isclose(float(kp[0]), kp0_of([0.4])[0.4], rel_tol=1e-9)
+    assert math.isclose(float(kp[0]), kp0_of([sample_R()])[sample_R()], rel_tol=1e-9)
 
 
 def test_sessions_tuning_at_once_each_see_only_their_own_design(warm, tmp_path):

@@ -27,7 +27,13 @@ from synthetic import coefficient_columns
 
 @pytest.fixture(scope="module")
 def sample():
-    dr = design(load_project("sample_projects/vls_pitch.json"))
+    """The pitch sample in its one-notch form (``sample_helpers``): the plant's time variation is
+    the point here, not the shipped filter chain's schedule."""
+    from gcs_core.project import parse_project
+
+    from sim_helpers import SAMPLES, sample_data
+
+    dr = design(parse_project(sample_data("vls_pitch", one_notch=True), path=SAMPLES / "vls_pitch.json"))
     scen = next(s for s in parse_scenarios(dr.project) if s.wind.gust is not None and not s.frozen)
     dt, n_steps, *_ = _step_grid(dr.project, scen)
     segs = S.segment_steps(dr, scen, n_steps, dt,
