@@ -96,8 +96,9 @@ def test_aliasing_table_lists_the_folded_modes(sampled):
 
 
 def test_the_verdict_is_the_sampled_loop_s_too():
-    """A design whose continuous loop meets every requirement (the one-notch sample, R = 6.4) but whose 50 Hz sampled
-    loop does not: ``passed`` (``gcs analyze --strict``, the report's overall status) is False."""
+    """A design whose continuous loop meets every requirement (the one-notch sample, R = 6.4) but
+    whose 50 Hz sampled loop does not: ``passed`` (``gcs analyze --strict``, the report's overall
+    status) is False."""
     from sample_helpers import one_notch_project
 
     project = one_notch_project("vls_pitch").updated("lq.R", 6.4).updated("controller", {"sample_s": 0.02})
