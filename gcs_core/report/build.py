@@ -175,6 +175,10 @@ def gains_section(design_result) -> Section:
     else:
         para = ("Gains of Eq. 7 at every schedule instant, ζ, ωd and p0 held at their LQ values; KI = 0 "
                 "inside the integrator-off windows.")
+        held = gain_hold_windows(design_result)
+        if held:
+            para += (" Over the gain-hold windows " + ", ".join(f"({fmt(a)}, {fmt(b)}] s" for a, b in held)
+                     + " the gains keep their Eq. 7 values at the window start (schedule.gain_hold).")
     capped = design_result.gains.capped
     if design_result.fault_inspection is not None and np.any(capped):
         para += f" The sensor-fault-tolerance cap lowered KP or KD at {int(np.sum(capped))} instants."

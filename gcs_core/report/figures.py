@@ -56,6 +56,7 @@ def gain_figures(design_result) -> tuple[Figure, ...]:
     with a given gain table, the LQ design's Eq. 7 gains beside it (dashed, for comparison)."""
     g = design_result.gains
     bands, lines = time_context(design_result)
+    held = "; blue: gains held" if any(b.kind == "hold" for b in bands) else ""
     figs = []
     for name in ("KP", "KI", "KD"):
         label = f"{name} (table used)" if design_result.gains_from_table else name
@@ -71,7 +72,7 @@ def gain_figures(design_result) -> tuple[Figure, ...]:
             id=f"gain_{name}", title=f"{name} [{gain_units[name]}] against flight time",
             x_label="flight time [s]", y_label=f"{name} [{gain_units[name]}]", series=tuple(series),
             bands=bands, lines=lines, height=0.28,
-            caption=("Grey: integrator off (KI = 0). Vertical lines: flight events and the design "
+            caption=(f"Grey: integrator off (KI = 0){held}. Vertical lines: flight events and the design "
                      "instant." if name == "KP" else ""),
         ))
     return tuple(figs)

@@ -141,3 +141,10 @@ def test_the_report_shades_and_lists_the_windows(synthetic_project):
     bands, _ = time_context(dr)
     held = [(b.lo, b.hi) for b in bands if b.kind == "hold"]
     assert held == [(39.0, 44.0)] and all(b.label == "gains held" for b in bands if b.kind == "hold")
+    from gcs_core.report.build import gains_section
+
+    sec = gains_section(dr)
+    assert "gain-hold windows (39, 44] s" in sec.paragraphs[0]
+    assert "blue: gains held" in sec.figures[0].caption
+    plain = gains_section(design(load_project(synthetic_project(name="plain.json"))))
+    assert "gain-hold" not in plain.paragraphs[0] and "blue" not in plain.figures[0].caption
