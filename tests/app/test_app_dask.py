@@ -39,7 +39,7 @@ from app.cluster import dask_scheduler  # noqa: E402
 from app.state import ProjectState  # noqa: E402
 from loop_doc import run_loop, until  # noqa: E402
 from test_montecarlo_state import SCENARIOS, SECTION, assert_same_columns  # noqa: E402
-from tuning_session import OVER, cancelled_tuning, tuning  # noqa: E402
+from tuning_session import OVER, UNREACHABLE, cancelled_tuning, tuning  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +157,7 @@ def test_cancel_stops_the_tuner_on_the_cluster_and_keeps_the_best(cluster, proje
     monkeypatch.setenv("GCS_DASK_SCHEDULER", cluster.scheduler_address)
 
     with distributed.Client(cluster) as client:
-        cancelled_tuning(project_file(OVER))
+        cancelled_tuning(project_file(UNREACHABLE))
         assert _idle(client), client.processing()  # the task returned: nothing left on the cluster
 
 
@@ -171,7 +171,7 @@ def test_a_closed_session_stops_its_tuner_on_the_cluster(cluster, project_file, 
             await until(lambda: SLOTS.running == 0, timeout_s=120)  # the job waiting on the cluster left
             await until(lambda: _idle(client), timeout_s=120)  # and the task saw the stop at its next design
 
-        s, seen = run_loop(lambda: tuning(project_file(OVER), 400, close))
+        s, seen = run_loop(lambda: tuning(project_file(UNREACHABLE), 400, close))
     assert s.tune_done is None and seen[-1].evaluations < 400
 
 
@@ -371,7 +371,7 @@ def test_a_worker_lost_under_the_tuner_is_one_notification_and_the_work_stays(fr
             await until(lambda: not s.tune_running, timeout_s=120)
             assert (s.project, s.design_result) == before
 
-        s, seen = run_loop(lambda: tuning(project_file(OVER), 400, kill))
+        s, seen = run_loop(lambda: tuning(project_file(UNREACHABLE), 400, kill))
     errors = [m[1] for m in s.messages if m[0] == "error"]
     assert len(errors) == 1 and "lost the worker running the tuner" in errors[0] and "\n" not in errors[0], s.messages
     assert s.tune_done is None and not s.working

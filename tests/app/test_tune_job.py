@@ -17,7 +17,7 @@ from gcs_core.stability import analyze
 from app.state import ProjectState
 from app.views.filters import FiltersView
 from loop_doc import run_loop, until
-from tuning_session import OVER, cancelled_tuning, tuning
+from tuning_session import OVER, UNREACHABLE, cancelled_tuning, tuning
 
 
 
@@ -73,7 +73,7 @@ def test_tune_without_result_cannot_be_pinned_or_adopted(project_file):
 
 
 def test_tune_in_the_pool_reports_progress_and_cancel_keeps_the_best(project_file):
-    cancelled_tuning(project_file(OVER))
+    cancelled_tuning(project_file(UNREACHABLE))
 
 
 def test_a_closed_session_stops_its_tuner(project_file):
@@ -83,5 +83,5 @@ def test_a_closed_session_stops_its_tuner(project_file):
         s.close()
         await until(lambda: SLOTS.running == 0, timeout_s=120)  # the pool falls idle: the tuner stopped
 
-    s, seen = run_loop(lambda: tuning(project_file(OVER), 400, close))
+    s, seen = run_loop(lambda: tuning(project_file(UNREACHABLE), 400, close))
     assert s.tune_done is None and seen[-1].evaluations < 400

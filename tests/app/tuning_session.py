@@ -15,6 +15,10 @@ from synthetic import DELETE
 NOTCH = {"type": "notch", "name": "notch1", "omega_rad_s": {"value": 20.0, "tune": {"min": 16.0, "max": 26.0}},
          "zeta_zero": 0.05, "zeta_pole": {"value": 0.5, "tune": {"min": 0.2, "max": 0.9}}}
 OVER = {"schema_version": 2, "notch": DELETE, "filters": [NOTCH]}
+#: ``OVER`` with a gain margin no design reaches: the search runs its whole budget, so a test that
+#: stops it mid-run (cancel, close, a killed worker) never races a search that already finished
+#: (``OVER`` meets every requirement after about 12 designs, 0.4 s).
+UNREACHABLE = {**OVER, "requirements.gm_high_db": 60.0}
 
 
 async def tuning(path, designs: int, stop) -> tuple:
