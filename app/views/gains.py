@@ -145,8 +145,9 @@ class GainsView(TabView):
             cap_txt = (f" Fault tolerance: limit {np.rad2deg(fi.limit_rad):.3g}° of nozzle per sensor error; "
                        f"KP ≤ {fi.KP_max:.4g}, KD ≤ {fi.KD_max:.4g} s (dash-dot red); {n_flag} flagged instant(s)"
                        f" ▲, {int(np.count_nonzero(g.capped))} capped.")
+        held = "; blue: gains held (schedule.gain_hold)" if self.src_hold.data["x0"] else ""
         self.caption.object = (f"{g.t_s.size} instants, step {np.diff(g.t_s).min():.3g} s. Grey: integrator off "
-                               f"(KI = 0); dotted lines: flight events; pink: max Qα; red ▲: fault-tolerance "
+                               f"(KI = 0){held}; dotted lines: flight events; pink: max Qα; red ▲: fault-tolerance "
                                f"flags; dashed: uncapped gains (when capped).{cap_txt}"
                                + (f" {len(edits)} table edit(s) ○." if edits else ""))
 

@@ -15,6 +15,8 @@ def test_gain_hold_windows_are_shaded(project_file):
     v._update()
     assert v.src_hold.data == {"x0": [39.0], "x1": [44.0]}
     assert v.src_off.data == {"x0": [0.0], "x1": [5.0]}
+    assert "blue: gains held" in v.caption.object
     s.load_project_file(project_file(folder="plain"))
     v._update()
     assert v.src_hold.data == {"x0": [], "x1": []}
+    assert "gains held" not in v.caption.object
