@@ -20,7 +20,7 @@ software stops following the schedule at t0 and keeps KP, KI and KD at their Eq.
 (linear in the schedule grid) over (t0, t1]; KI stays 0 where an integrator-off window says so.
 This is the usual treatment of a staging transient, where Mβ collapses for a second or two (a
 hot-staging overlap, a tail-off) and Eq. 7 would raise the gains, and with them the loop gain of
-the bending modes, by the same factor (``docs/project-format.md`` § schedule).
+the bending modes, by the same factor (``docs/project-format.md`` § gain-hold windows).
 """
 
 from __future__ import annotations

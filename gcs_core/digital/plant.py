@@ -9,6 +9,7 @@ sampler, as a :class:`~gcs_core.model.statespace.StackedSS` block.
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -66,14 +67,16 @@ def zoh_delay_parts(A, B, sample_s: float, delay_s: float = 0.0) -> ZOHDelayPart
     if not delay_s >= 0:
         raise ValueError(f"delay_s must be ≥ 0, got {delay_s!r}")
     key = _parts_key(A, B, T, float(delay_s))
-    parts = _PARTS_CACHE.get(key)
-    if parts is None:
-        parts = _zoh_delay_parts(A, B, T, float(delay_s))
+    with _PARTS_LOCK:
+        parts = _PARTS_CACHE.get(key)
+        if parts is not None:
+            _PARTS_CACHE.move_to_end(key)
+            return parts
+    parts = _zoh_delay_parts(A, B, T, float(delay_s))
+    with _PARTS_LOCK:  # the app's sessions analyse in several threads
         _PARTS_CACHE[key] = parts
         while len(_PARTS_CACHE) > _PARTS_CACHE_SIZE:
             _PARTS_CACHE.popitem(last=False)
-    else:
-        _PARTS_CACHE.move_to_end(key)
     return parts
 
 
@@ -82,6 +85,7 @@ def zoh_delay_parts(A, B, sample_s: float, delay_s: float = 0.0) -> ZOHDelayPart
 #: sampled analysis.  The arrays of a cached result are read-only.
 _PARTS_CACHE: OrderedDict = OrderedDict()
 _PARTS_CACHE_SIZE = 4
+_PARTS_LOCK = threading.Lock()
 
 
 def _parts_key(A, B, T, delay_s) -> tuple:

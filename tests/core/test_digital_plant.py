@@ -204,3 +204,26 @@ def test_sampled_loop_equals_a_hybrid_simulation(compute_delay_s, integrator, ch
             x = Phi @ x + Gam[:, 0] * cmd[k * M + j]
     assert theta_d == pytest.approx(theta_h, rel=1e-9, abs=1e-12)
     assert abs(theta_h[-1]) < 0.2 * 0.05  # it converges: the loop is closed with the right sign
+
+
+def test_the_sampled_plant_is_cached_by_content():
+    """The same (A, B, T, τ) gives the same read-only result; another A gives what a fresh
+    computation (scipy ``cont2discrete``, the plain ZOH) gives."""
+    from gcs_core.digital import plant as P
+
+    A = np.array([[[0.0, 1.0], [-4.0, -0.4]]])
+    B = np.array([[[0.0], [4.0]]])
+    first = zoh_delay_parts(A, B, 0.01, 0.0)
+    again = zoh_delay_parts(A.copy(), B.copy(), 0.01, 0.0)
+    assert again is first
+    assert not first.Phi.flags.writeable and not first.Gamma_new.flags.writeable
+    with pytest.raises(ValueError):
+        first.Phi[0, 0, 0] = 1.0
+    A2 = A.copy()
+    A2[0, 1, 0] = -9.0
+    other = zoh_delay_parts(A2, B, 0.01, 0.0)
+    assert other is not first
+    Ad, Bd, *_ = cont2discrete((A2[0], B[0], np.eye(2), np.zeros((2, 1))), 0.01, method="zoh")
+    np.testing.assert_allclose(other.Phi[0], Ad, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(other.Gamma_new[0], Bd, rtol=1e-12, atol=1e-14)
+    assert len(P._PARTS_CACHE) <= P._PARTS_CACHE_SIZE
