@@ -172,13 +172,15 @@ def _section(sec: Section, level: int, plots: dict) -> str:
 
 
 _EXTERNAL_SCRIPT = re.compile(r"<script\b[^>]*\bsrc=[^>]*>\s*</script>", re.IGNORECASE)
+_LINK = re.compile(r"<link\b[^>]*>", re.IGNORECASE)
 
 
 def _inline_only(resources_html: str) -> str:
-    """Drop any ``<script src=…>`` from rendered Bokeh resources.  Inline mode has none of its
-    own, but an imported Panel registers its extension files (a relative
-    ``static/extensions/…`` URL that does not exist offline, e.g. in a report built by the app)."""
-    return _EXTERNAL_SCRIPT.sub("", resources_html)
+    """Drop any ``<script src=…>`` and ``<link …>`` from rendered Bokeh resources.  Inline mode
+    has none of its own, but an imported Panel registers its extension files (a relative
+    ``static/extensions/…`` script and CDN stylesheets such as Tabulator's, which do not load
+    offline, e.g. in a report built by the app)."""
+    return _LINK.sub("", _EXTERNAL_SCRIPT.sub("", resources_html))
 
 
 def _with_nonce(markup: str, nonce: str) -> str:

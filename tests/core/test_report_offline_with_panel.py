@@ -10,6 +10,7 @@ def test_html_report_has_no_external_script_when_panel_is_imported(synthetic_pro
     path = synthetic_project({"analysis": {"plant": "detailed", "bending_modes": False}})
     code = textwrap.dedent(f"""
         import panel  # registers Panel's Bokeh extensions, as in the app
+        from panel.models.tabulator import DataTabulator  # noqa: F401 (the app's tables: a CDN stylesheet)
         from gcs_core import design, load_project
         from gcs_core.report import write_reports
         write_reports(design(load_project(r"{path}")), r"{tmp_path}", formats=("html",), compute=False)
@@ -19,3 +20,4 @@ def test_html_report_has_no_external_script_when_panel_is_imported(synthetic_pro
     assert "Bokeh" in html
     assert re.findall(r"<script\b[^>]*\bsrc=", html, re.IGNORECASE) == []
     assert "static/extensions" not in html
+    assert re.findall(r"<link\b", html, re.IGNORECASE) == []  # no stylesheet from a CDN either
