@@ -86,6 +86,11 @@ def _kv(title, items, note="") -> Table:
     return Table(title, ("item", "value"), tuple((k, v) for k, v in items), note=note)
 
 
+def _hold_intervals(windows) -> str:
+    """Gain-hold windows as text: ``(100, 102.5] s, …`` (open at the start: the start's gains are held)."""
+    return ", ".join(f"({fmt(a)}, {fmt(b)}] s" for a, b in windows)
+
+
 def inputs_section(design_result, hashes) -> Section:
     p = design_result.project
     d = p.data
@@ -107,8 +112,8 @@ def inputs_section(design_result, hashes) -> Section:
     items.append(("integrator off", ", ".join(f"[{fmt(a)}, {fmt(b)}] s" for a, b in off) or "never"))
     held = gain_hold_windows(design_result)
     if held:
-        items.append(("gains held", ", ".join(f"({fmt(a)}, {fmt(b)}] s" for a, b in held)
-                      + " (KP, KI, KD keep their Eq. 7 values at the window start)"))
+        items.append(("gains held",
+                      _hold_intervals(held) + " (KP, KI, KD keep their Eq. 7 values at the window start)"))
     items.append(("design time", str(d["lq"].get("design_time", "max_qalpha"))))
     act = p.actuator
     if act is not None:
@@ -177,8 +182,8 @@ def gains_section(design_result) -> Section:
                 "inside the integrator-off windows.")
         held = gain_hold_windows(design_result)
         if held:
-            para += (" Over the gain-hold windows " + ", ".join(f"({fmt(a)}, {fmt(b)}] s" for a, b in held)
-                     + " the gains keep their Eq. 7 values at the window start (schedule.gain_hold).")
+            para += (f" Over the gain-hold windows {_hold_intervals(held)} the gains keep their Eq. 7 values at "
+                     "the window start (schedule.gain_hold).")
     capped = design_result.gains.capped
     if design_result.fault_inspection is not None and np.any(capped):
         para += f" The sensor-fault-tolerance cap lowered KP or KD at {int(np.sum(capped))} instants."
