@@ -6,6 +6,8 @@ Plot data are read from the browser's Bokeh document: every ColumnDataSource of 
 
 from __future__ import annotations
 
+from playwright.sync_api import expect
+
 JS_LENGTHS = """
 (names) => {
   const doc = window.Bokeh && window.Bokeh.documents[0];
@@ -127,6 +129,21 @@ def type_entry(page, css_class, value):
     box = page.locator(f".{css_class} input").first
     box.fill(str(value))
     box.press("Enter")
+
+
+def close_choices(page, timeout_ms=10_000):
+    """Close every open MultiChoice dropdown and wait until none is visible.
+
+    Escape alone is not enough: Choices.js handles it only while its own input has focus, and an open
+    list (in a widget's shadow tree, so Playwright reports its ``bk-Row`` host) covers the widgets below
+    it. A click on the app's title is outside every widget and closes any list."""
+    shown = page.locator(".choices__list--dropdown:visible")
+    page.keyboard.press("Escape")
+    try:
+        expect(shown).to_have_count(0, timeout=1_000)
+    except AssertionError:
+        page.locator(".gcs-title").first.click()
+        expect(shown).to_have_count(0, timeout=timeout_ms)
 
 
 def status_text(page):

@@ -150,7 +150,7 @@ def test_full_flight_scenario_runs(app_page):
     expect(page.locator(".gcs-perf-scenarios .choices__list--multiple .choices__item").first).to_contain_text(
         "jet-stream")
     page.locator(".gcs-perf-instants .choices__button").first.click()  # only the flight this time
-    page.keyboard.press("Escape")
+    drv.close_choices(page)
     page.locator(".gcs-perf-run button").click()
     got = drv.wait_data(page, ["perf_flight_error", "perf_flight_nozzle"], 90_000)
     assert got["perf_flight_nozzle"] == 1

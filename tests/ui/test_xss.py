@@ -141,7 +141,7 @@ def test_payloads_are_shown_literally_and_never_run(watched_page, tmp_path):
     instants.click()
     expect(page.locator(".gcs-perf-instants .choices__list--dropdown .choices__item", has_text="burnout")
            .first).to_have_text(f"{EVENT} 57 s", timeout=10_000)
-    page.keyboard.press("Escape")
+    drv.close_choices(page)
     choice = page.locator(".gcs-perf-scenarios input").first
     choice.click()
     item = page.locator(".gcs-perf-scenarios .choices__list--dropdown .choices__item", has_text="step").first
@@ -149,7 +149,7 @@ def test_payloads_are_shown_literally_and_never_run(watched_page, tmp_path):
     expect(page.locator(".gcs-perf-scenarios .choices__list--dropdown .choices__item", has_text="flight").first
            ).to_have_text(SC_FLIGHT)
     item.click()
-    page.keyboard.press("Escape")
+    drv.close_choices(page)
     page.locator(".gcs-perf-instants .choices__button").first.click()  # the scenario only
     page.locator(".gcs-perf-run button").click()
     drv.wait_data(page, ["perf_theta"], 90_000)
