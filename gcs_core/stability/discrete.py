@@ -31,6 +31,8 @@ from ..model.statespace import closed_loop_matrix
 from ..project import Requirements
 from .grid import feature_band
 from .margins import CrossingTable, Crossings, _illinois, group_extreme, phase_margins, stability_interval, wrap180
+from .. import threads
+from . import discrete_kernels
 from .discrete_loop import DiscreteLoop, discrete_loop
 
 __all__ = ["DiscreteStabilityResult", "AliasedMode", "DiscreteGrid", "analyze_discrete", "discrete_grid", "discrete_columns",
@@ -150,29 +152,61 @@ def discrete_grid(loop: DiscreteLoop, per_decade: int = 20, passes: int = 12, ma
     idx, w = idx[keep], w[keep]
     L = loop.L(idx, w)
     lim_ph, lim_ln = max_dphase_deg, max_ddb * np.log(10.0) / 20.0
-    for _ in range(passes):
-        same = idx[1:] == idx[:-1]
+
+    def too_fast(k):
+        """The intervals k … k + 1 (of one row) where L moves more than the limits."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = L[1:] / L[:-1]
-            lnm = np.log(np.abs(L))
-            loud = np.maximum(lnm[1:], lnm[:-1]) > QUIET_LN
-            flag = same & loud & ((np.abs(np.angle(ratio, deg=True)) > lim_ph) | (np.abs(np.log(np.abs(ratio))) > lim_ln))
-        flag &= w[1:] > w[:-1] * (1.0 + 1e-9)
-        j = np.flatnonzero(flag)
+            ratio = L[k + 1] / L[k]
+            loud = np.log(np.maximum(np.abs(L[k]), np.abs(L[k + 1]))) > QUIET_LN
+            fast = (np.abs(np.angle(ratio, deg=True)) > lim_ph) | (np.abs(np.log(np.abs(ratio))) > lim_ln)
+        return (idx[k + 1] == idx[k]) & loud & fast & (w[k + 1] > w[k] * (1.0 + 1e-9))
+
+    j = np.flatnonzero(too_fast(np.arange(idx.size - 1)))
+    for _ in range(passes):  # only the two halves of each bisected interval are checked again
         if j.size == 0:
             break
         wm = np.sqrt(w[j] * w[j + 1])
         Lm = loop.L(idx[j], wm)
         idx, w, L = np.insert(idx, j + 1, idx[j]), np.insert(w, j + 1, wm), np.insert(L, j + 1, Lm)
+        mid = j + 1 + np.arange(j.size)
+        halves = np.column_stack([mid - 1, mid]).ravel()
+        j = halves[too_fast(halves)]
     start = np.flatnonzero(np.concatenate([[True], idx[1:] != idx[:-1]]))
     with np.errstate(divide="ignore"):
         lnmag = np.log(np.abs(L))
     return DiscreteGrid(idx, w, L, _unwrap(idx, L, start), lnmag, start)
 
 
-def _crossings(loop: DiscreteLoop, g: DiscreteGrid, iters: int = 40) -> Crossings:
+def _refine(loop: DiscreteLoop, ii, xa, xb, fa, fb, is_phase, ph_l, L_l, target, iters, jit=True):
+    """(ω [rad/s], L) at the roots of the brackets [xa, xb] (x = ln ω) of instants ``ii``: phase
+    rows solve φ_l + arg(L/L_l) − target = 0 [deg] (the phase continued from the bracket's left
+    end), gain rows ln|L| = 0.  The Illinois iteration bracket by bracket in the kernel
+    ``discrete_kernels.refine_crossings``; ``jit=False`` runs its numpy twin ``margins._illinois``
+    on :meth:`DiscreteLoop.L_numpy`."""
+    if ii.size == 0:
+        return np.zeros(0), np.zeros(0, complex)
+    if jit:
+        w, L = np.empty(ii.size), np.empty(ii.size, complex)
+        args = loop.kernel_args()
+        vec = [np.ascontiguousarray(x) for x in (np.asarray(ii, np.int64), xa, xb, fa, fb,
+                                                   np.asarray(is_phase, np.bool_), ph_l, L_l, target)]
+        threads.split(ii.size, lambda lo, hi: discrete_kernels.refine_crossings(
+            args, *(x[lo:hi] for x in vec), int(iters), 1e-13, 1e-12, w[lo:hi], L[lo:hi]), min_part=256)
+        return w, L
+
+    def f(x):
+        Lx = loop.L_numpy(ii, np.exp(x))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(is_phase, ph_l + np.angle(Lx / L_l, deg=True) - target, np.log(np.abs(Lx)))
+
+    w = np.exp(_illinois(f, xa, xb, fa, fb, iters))
+    return w, loop.L_numpy(ii, w)
+
+
+def _crossings(loop: DiscreteLoop, g: DiscreteGrid, iters: int = 40, jit: bool = True) -> Crossings:
     """Every −180° (mod 360°) and 0 dB crossing on (0, π/T], refined on the exact L, plus the
-    end points ω = 0 (type-0 loop, L(1) < 0) and ω = π/T (L(−1) < 0)."""
+    end points ω = 0 (type-0 loop, L(1) < 0) and ω = π/T (L(−1) < 0).  ``jit=False``: the numpy
+    refinement (:func:`_refine`)."""
     model = loop.model
     n, t = model.n, model.t_s
     idx, w, ph, lnm = g.idx, g.omega, g.phase_deg, g.lnmag
@@ -193,16 +227,9 @@ def _crossings(loop: DiscreteLoop, g: DiscreteGrid, iters: int = 40) -> Crossing
     ii = idx[j]
     Ll = g.L[j]
 
-    def f(x):
-        Lx = loop.L(ii, np.exp(x))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(is_phase, ph[j] + np.angle(Lx / Ll, deg=True) - tg, np.log(np.abs(Lx)))
-
     fa = np.where(is_phase, ph[j] - tg, lnm[j])
     fb = np.where(is_phase, ph[j + 1] - tg, lnm[j + 1])
-    x = _illinois(f, np.log(w[j]), np.log(w[j + 1]), fa, fb, iters) if j.size else np.zeros(0)
-    wr = np.exp(x)
-    Lr = loop.L(ii, wr)
+    wr, Lr = _refine(loop, ii, np.log(w[j]), np.log(w[j + 1]), fa, fb, is_phase, ph[j], Ll, tg, iters, jit)
     gr = 20.0 * np.log10(np.abs(Lr))
     pr = np.where(is_phase, tg, ph[j] + np.angle(Lr / Ll, deg=True))
     dr = np.where(is_phase, np.where(ph[j + 1] >= ph[j], 1, -1), np.where(lnm[j + 1] >= lnm[j], 1, -1)).astype(np.int8)

@@ -1,5 +1,6 @@
-"""numba kernel of the sampled-data analysis: the sampled plant Z{ZOH·G·e^(−sτ)} at points
-z = e^{jωT} from its Hessenberg form (``docs/stability.md`` § sampled-data analysis).
+"""numba kernels of the sampled-data analysis: the sampled plant Z{ZOH·G·e^(−sτ)} and the whole
+sampled loop L at points z = e^{jωT}, and the Illinois refinement of the loop's crossings
+(``docs/stability.md`` § sampled-data analysis).
 
 With Φ = Q·H·Qᵀ (H upper Hessenberg, :func:`gcs_core.stability.discrete_loop.hessenberg`) the
 plant response at z is::
@@ -11,18 +12,71 @@ plant response at z is::
 solve per point, O(n_x²), Gaussian elimination with partial pivoting between the two rows that
 hold each column's non-zeros (the only candidates in a Hessenberg matrix).  Checked against the
 augmented state-space response to 1e-12 in ``tests/core/test_stability_discrete.py``.
+
+The loop (:func:`loop_points`) is L = k_θ·G_θ + k_ω·G_ω with the controller in closed form,
+k_θ = (KP + KI·T·(c·z + 1 − c)/(z − 1))·S(z), k_ω = KD·S(z), S the product of the discrete
+sections (b₀ + b₁z⁻¹ + b₂z⁻²)/(1 + a₁z⁻¹ + a₂z⁻²): the formulas of
+``DiscreteLoop.controller_response`` (numpy), point by point; ``tests/core/test_stability_discrete_kernels.py``
+checks the two against each other to 1e-12.  :func:`refine_crossings` is the Illinois iteration of
+``margins._illinois`` bracket by bracket on that L (the numpy path of ``discrete._crossings`` is
+its twin).
+
+The loop kernels take the loop's data as one tuple ``args`` (:meth:`DiscreteLoop.kernel_args`):
+``(H, g_new, g_old, c, D, beta, alpha, KP, KI, KD, feedthrough, sample_s, d, fpos)``.
 """
 
 from __future__ import annotations
 
 import cmath
+import math
 
 import numpy as np
 from numba import njit
 
 from .loop_kernels import JIT_OPTIONS
 
-__all__ = ["plant_points"]
+__all__ = ["plant_points", "loop_points", "refine_crossings"]
+
+
+@njit(inline="always", **JIT_OPTIONS)
+def _plant_solve(H, g_new, g_old, i, z, zi, M, r):
+    """r ← (zI − H_i)⁻¹·(g_new_i + z⁻¹·g_old_i), in place (M, r (nx,) complex work arrays)."""
+    nx = H.shape[1]
+    for p in range(nx):
+        r[p] = g_new[i, p] + zi * g_old[i, p]
+        for q in range(nx):
+            M[p, q] = -H[i, p, q]
+        M[p, p] += z
+    # elimination: column k has non-zeros in rows k and k + 1 only
+    for k in range(nx - 1):
+        a, b = M[k + 1, k], M[k, k]
+        if abs(a.real) + abs(a.imag) > abs(b.real) + abs(b.imag):
+            for q in range(k, nx):
+                tmp = M[k, q]
+                M[k, q] = M[k + 1, q]
+                M[k + 1, q] = tmp
+            tmp = r[k]
+            r[k] = r[k + 1]
+            r[k + 1] = tmp
+        if M[k + 1, k] != 0.0:
+            lk = M[k + 1, k] / M[k, k]
+            for q in range(k + 1, nx):
+                M[k + 1, q] -= lk * M[k, q]
+            r[k + 1] -= lk * r[k]
+    for k in range(nx - 1, -1, -1):
+        acc = r[k]
+        for q in range(k + 1, nx):
+            acc -= M[k, q] * r[q]
+        r[k] = acc / M[k, k]
+
+
+@njit(inline="always", **JIT_OPTIONS)
+def _plant_output(c, D, i, o, r, zf, zd):
+    """Output ``o`` of the sampled plant from the solved r: z^{−d}·(c_o·r + D_o·z^{−[f > 0]})."""
+    acc = D[i, o] * zf
+    for q in range(r.size):
+        acc += c[i, o, q] * r[q]
+    return acc * zd
 
 
 @njit(**JIT_OPTIONS)
@@ -34,43 +88,93 @@ def plant_points(H, g_new, g_old, c, D, idx, omega, sample_s, d, fpos, out):
     fractional part f > 0; ``out`` (m, ny) complex128.
     """
     nx = H.shape[1]
-    ny = c.shape[1]
     M = np.empty((nx, nx), dtype=np.complex128)
     r = np.empty(nx, dtype=np.complex128)
     for m in range(idx.size):
         i = idx[m]
         z = cmath.exp(1j * omega[m] * sample_s)
         zi = 1.0 / z
-        for p in range(nx):
-            r[p] = g_new[i, p] + zi * g_old[i, p]
-            for q in range(nx):
-                M[p, q] = -H[i, p, q]
-            M[p, p] += z
-        # elimination: column k has non-zeros in rows k and k + 1 only
-        for k in range(nx - 1):
-            a, b = M[k + 1, k], M[k, k]
-            if abs(a.real) + abs(a.imag) > abs(b.real) + abs(b.imag):
-                for q in range(k, nx):
-                    tmp = M[k, q]
-                    M[k, q] = M[k + 1, q]
-                    M[k + 1, q] = tmp
-                tmp = r[k]
-                r[k] = r[k + 1]
-                r[k + 1] = tmp
-            if M[k + 1, k] != 0.0:
-                lk = M[k + 1, k] / M[k, k]
-                for q in range(k + 1, nx):
-                    M[k + 1, q] -= lk * M[k, q]
-                r[k + 1] -= lk * r[k]
-        for k in range(nx - 1, -1, -1):
-            acc = r[k]
-            for q in range(k + 1, nx):
-                acc -= M[k, q] * r[q]
-            r[k] = acc / M[k, k]
+        _plant_solve(H, g_new, g_old, i, z, zi, M, r)
         zd = cmath.exp(-1j * (omega[m] * sample_s * d))
         zf = zi if fpos else 1.0 + 0.0j
-        for o in range(ny):
-            acc = D[i, o] * zf
-            for q in range(nx):
-                acc += c[i, o, q] * r[q]
-            out[m, o] = acc * zd
+        for o in range(c.shape[1]):
+            out[m, o] = _plant_output(c, D, i, o, r, zf, zd)
+
+
+@njit(inline="always", **JIT_OPTIONS)
+def _loop_at(args, i, w, M, r):
+    """L(e^{jωT}) of instant i (module docstring)."""
+    H, g_new, g_old, c, D, beta, alpha, KP, KI, KD, feed, T, d, fpos = args
+    z = cmath.exp(1j * w * T)
+    zi = 1.0 / z
+    _plant_solve(H, g_new, g_old, i, z, zi, M, r)
+    zd = cmath.exp(-1j * (w * T * d))
+    zf = zi if fpos else 1.0 + 0.0j
+    g_theta = _plant_output(c, D, i, 0, r, zf, zd)
+    g_rate = _plant_output(c, D, i, 1, r, zf, zd)
+    s = 1.0 + 0.0j
+    for k in range(beta.shape[1]):
+        s *= ((beta[i, k, 0] + zi * (beta[i, k, 1] + zi * beta[i, k, 2]))
+              / (1.0 + zi * (alpha[i, k, 0] + zi * alpha[i, k, 1])))
+    kt = KP[i] + 0.0j
+    if KI[i] != 0.0:
+        kt += KI[i] * T * (feed * z + 1.0 - feed) / (z - 1.0)
+    return kt * s * g_theta + KD[i] * s * g_rate
+
+
+@njit(**JIT_OPTIONS)
+def loop_points(args, idx, omega, out):
+    """``out[m]`` = L(e^{jω_m T}) of instant ``idx[m]`` (``idx`` (m,) int64, ``omega`` (m,) [rad/s],
+    ``out`` (m,) complex128)."""
+    nx = args[0].shape[1]
+    M = np.empty((nx, nx), dtype=np.complex128)
+    r = np.empty(nx, dtype=np.complex128)
+    for m in range(idx.size):
+        out[m] = _loop_at(args, idx[m], omega[m], M, r)
+
+
+@njit(inline="always", **JIT_OPTIONS)
+def _crossing_f(L, is_phase, ph_l, L_l, target):
+    """The function whose root is the crossing: the phase continued from the bracket's left end
+    minus the target [deg], or ln|L|."""
+    if is_phase:
+        q = L / L_l
+        return ph_l + math.atan2(q.imag, q.real) * (180.0 / math.pi) - target
+    a = abs(L)
+    return math.log(a) if a > 0 else -np.inf
+
+
+@njit(**JIT_OPTIONS)
+def refine_crossings(args, idx, a, b, fa, fb, is_phase, ph_l, L_l, target, iters, xtol, ftol, w_out, L_out):
+    """The Illinois iteration of ``margins._illinois`` on x = ln ω, bracket by bracket: bracket r
+    of instant ``idx[r]`` is [a[r], b[r]] with f(a) = fa[r], f(b) = fb[r] (``_crossing_f`` with the
+    left end's phase ``ph_l`` [deg] and loop value ``L_l``); ``w_out[r]`` [rad/s] and ``L_out[r]``
+    the root and L there."""
+    nx = args[0].shape[1]
+    M = np.empty((nx, nx), dtype=np.complex128)
+    r_ = np.empty(nx, dtype=np.complex128)
+    for r in range(idx.size):
+        i = idx[r]
+        xa, xb, ya, yb = a[r], b[r], fa[r], fb[r]
+        done = (abs(xb - xa) < xtol) or (abs(yb) <= ftol)
+        for _ in range(iters):
+            if done:
+                break
+            denom = yb - ya
+            if abs(denom) > 0:
+                x = (xa * yb - xb * ya) / denom
+            else:
+                x = 0.5 * (xa + xb)
+            lo, hi = min(xa, xb), max(xa, xb)
+            if (x < lo) or (x > hi) or not np.isfinite(x):
+                x = 0.5 * (xa + xb)
+            yc = _crossing_f(_loop_at(args, i, math.exp(x), M, r_), is_phase[r], ph_l[r], L_l[r], target[r])
+            if yc * yb < 0:
+                xa, ya = xb, yb
+            else:
+                ya = 0.5 * ya
+            xb, yb = x, yc
+            done = (abs(xb - xa) < xtol) or (abs(yb) <= ftol)
+        x = xb if abs(yb) <= abs(ya) else xa
+        w_out[r] = math.exp(x)
+        L_out[r] = _loop_at(args, i, w_out[r], M, r_)

@@ -148,8 +148,37 @@ class DiscreteLoop:
             integ = np.where(KI != 0.0, KI * T * (c * z + 1.0 - c) / (z - 1.0), 0.0)
         return (ctl.KP[idx] + integ) * S, ctl.KD[idx] * S
 
+    def kernel_args(self) -> tuple:
+        """The loop's data for the kernels of ``discrete_kernels`` (its module docstring): the
+        Hessenberg data, the sections' coefficients stacked (n, S, 3) and (n, S, 2), the gains,
+        the integrator form's c, T [s], the whole delay samples d and [f > 0].  Built on first use."""
+        if "_args" not in self.__dict__:
+            ctl, p = self.controller, self.parts
+            n, S = self.n, len(ctl.sections)
+            beta, alpha = np.zeros((n, S, 3)), np.zeros((n, S, 2))
+            for k, sec in enumerate(ctl.sections):
+                beta[:, k], alpha[:, k] = sec.beta, sec.alpha
+            gains = (np.ascontiguousarray(g, float) for g in (ctl.KP, ctl.KI, ctl.KD))
+            object.__setattr__(self, "_args", (self.H, self.g_new, self.g_old, self.c, self.D,
+                                               beta, alpha, *gains,
+                                               float(ctl.feedthrough), float(p.sample_s), int(p.d), bool(p.f > 0)))
+        return self.__dict__["_args"]
+
     def L(self, idx, omega) -> np.ndarray:
-        """L(e^{jωT}) at the points (``idx[m]``, ``omega[m]``) [rad/s], shape of ``omega``."""
+        """L(e^{jωT}) at the points (``idx[m]``, ``omega[m]``) [rad/s], shape of ``omega``: the
+        fused kernel ``discrete_kernels.loop_points``, split over the threads."""
+        shape = np.shape(omega)
+        idx = np.ascontiguousarray(np.broadcast_to(np.asarray(idx, np.int64), shape).ravel())
+        w = np.ascontiguousarray(np.asarray(omega, float).ravel())
+        out = np.empty(w.size, dtype=complex)
+        args = self.kernel_args()
+        threads.split(w.size, lambda lo, hi: discrete_kernels.loop_points(args, idx[lo:hi], w[lo:hi], out[lo:hi]),
+                      min_part=2048)
+        return out.reshape(shape)
+
+    def L_numpy(self, idx, omega) -> np.ndarray:
+        """:meth:`L` from :meth:`plant_response` and :meth:`controller_response` (numpy): the
+        kernel's twin, for the tests."""
         shape = np.shape(omega)
         idx = np.broadcast_to(np.asarray(idx, np.int64), shape).ravel()
         w = np.asarray(omega, float).ravel()
