@@ -77,13 +77,12 @@ def write_stability_outputs(st, design_result, out, robustness=None):
 def run(args) -> int:
     from ..cli import EXIT_REQUIREMENT
     from ..pipeline import design
-    from ..stability import analyze, run_robustness
+    from ..stability import analyze_with_robustness
     from .design_cmd import design_lines, write_design_outputs
 
     project = open_project(args.project)
     design_result = design(project)
-    st = analyze(design_result)
-    rob = run_robustness(design_result)
+    st, rob = analyze_with_robustness(design_result)
     out = Path(args.out)
     with output_set(args.out, "analyze", design_result) as stage:
         write_design_outputs(design_result, stage)

@@ -47,14 +47,13 @@ def run(args) -> int:
     for line in warning_lines(None, design_result.database):
         info(line)
     ok = True
-    from ..stability import analyze, run_robustness
+    from ..stability import analyze_with_robustness
     from .analyze_cmd import write_stability_outputs
     from .design_cmd import design_lines
 
     if design_result.gains_from_table:
         info(design_lines(design_result)[1])
-    st = analyze(design_result)
-    rob = run_robustness(design_result)
+    st, rob = analyze_with_robustness(design_result)
     for w in st.warnings:
         info(f"warning: {w}")
     info(f"{project.name}: {st.summary()}")

@@ -18,10 +18,10 @@ from .analysis import NicholsData, StabilityResult, analyze, analyze_model
 from .describing import LimitCycle, backlash_df, dead_zone_df, saturation_df
 from .discrete import DiscreteStabilityResult, analyze_discrete
 from .margins import CrossingTable, Crossings
-from .robustness import RobustnessResult, robustness_cases, run_robustness
+from .robustness import RobustnessResult, analyze_with_robustness, robustness_cases, run_robustness
 from .rootlocus import RootLocus, root_locus
 
 __all__ = ["analyze", "analyze_model", "StabilityResult", "NicholsData", "CrossingTable", "Crossings",
            "LimitCycle", "saturation_df", "dead_zone_df", "backlash_df", "RootLocus", "root_locus",
-           "RobustnessResult", "robustness_cases", "run_robustness", "analyze_discrete",
+           "RobustnessResult", "robustness_cases", "run_robustness", "analyze_with_robustness", "analyze_discrete",
            "DiscreteStabilityResult"]
