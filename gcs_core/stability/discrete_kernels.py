@@ -13,7 +13,7 @@ solve per point, O(n_x²), Gaussian elimination with partial pivoting between th
 hold each column's non-zeros (the only candidates in a Hessenberg matrix).  Checked against the
 augmented state-space response to 1e-12 in ``tests/core/test_stability_discrete.py``.
 
-The loop (:func:`loop_points`) is L = k_θ·G_θ + k_ω·G_ω with the controller in closed form,
+The loop (:func:`loop_from_plant`, from the plant's values) is L = k_θ·G_θ + k_ω·G_ω with the controller in closed form,
 k_θ = (KP + KI·T·(c·z + 1 − c)/(z − 1))·S(z), k_ω = KD·S(z), S the product of the discrete
 sections (b₀ + b₁z⁻¹ + b₂z⁻²)/(1 + a₁z⁻¹ + a₂z⁻²): the formulas of
 ``DiscreteLoop.controller_response`` (numpy), point by point; ``tests/core/test_stability_discrete_kernels.py``
@@ -35,7 +35,7 @@ from numba import njit
 
 from .loop_kernels import JIT_OPTIONS
 
-__all__ = ["plant_points", "loop_points", "refine_crossings"]
+__all__ = ["plant_points", "loop_from_plant", "refine_crossings"]
 
 
 @njit(inline="always", **JIT_OPTIONS)
@@ -102,16 +102,9 @@ def plant_points(H, g_new, g_old, c, D, idx, omega, sample_s, d, fpos, out):
 
 
 @njit(inline="always", **JIT_OPTIONS)
-def _loop_at(args, i, w, M, r):
-    """L(e^{jωT}) of instant i (module docstring)."""
-    H, g_new, g_old, c, D, beta, alpha, KP, KI, KD, feed, T, d, fpos = args
-    z = cmath.exp(1j * w * T)
-    zi = 1.0 / z
-    _plant_solve(H, g_new, g_old, i, z, zi, M, r)
-    zd = cmath.exp(-1j * (w * T * d))
-    zf = zi if fpos else 1.0 + 0.0j
-    g_theta = _plant_output(c, D, i, 0, r, zf, zd)
-    g_rate = _plant_output(c, D, i, 1, r, zf, zd)
+def _controller_at(args, i, z, zi):
+    """(k_θ, k_ω) of instant i at z (module docstring)."""
+    beta, alpha, KP, KI, KD, feed, T = args[5], args[6], args[7], args[8], args[9], args[10], args[11]
     s = 1.0 + 0.0j
     for k in range(beta.shape[1]):
         s *= ((beta[i, k, 0] + zi * (beta[i, k, 1] + zi * beta[i, k, 2]))
@@ -119,18 +112,32 @@ def _loop_at(args, i, w, M, r):
     kt = KP[i] + 0.0j
     if KI[i] != 0.0:
         kt += KI[i] * T * (feed * z + 1.0 - feed) / (z - 1.0)
-    return kt * s * g_theta + KD[i] * s * g_rate
+    return kt * s, KD[i] * s
+
+
+@njit(inline="always", **JIT_OPTIONS)
+def _loop_at(args, i, w, M, r):
+    """L(e^{jωT}) of instant i (module docstring)."""
+    H, g_new, g_old, c, D = args[0], args[1], args[2], args[3], args[4]
+    T, d, fpos = args[11], args[12], args[13]
+    z = cmath.exp(1j * w * T)
+    zi = 1.0 / z
+    _plant_solve(H, g_new, g_old, i, z, zi, M, r)
+    zd = cmath.exp(-1j * (w * T * d))
+    zf = zi if fpos else 1.0 + 0.0j
+    kt, kr = _controller_at(args, i, z, zi)
+    return kt * _plant_output(c, D, i, 0, r, zf, zd) + kr * _plant_output(c, D, i, 1, r, zf, zd)
 
 
 @njit(**JIT_OPTIONS)
-def loop_points(args, idx, omega, out):
-    """``out[m]`` = L(e^{jω_m T}) of instant ``idx[m]`` (``idx`` (m,) int64, ``omega`` (m,) [rad/s],
-    ``out`` (m,) complex128)."""
-    nx = args[0].shape[1]
-    M = np.empty((nx, nx), dtype=np.complex128)
-    r = np.empty(nx, dtype=np.complex128)
+def loop_from_plant(args, idx, omega, G, out):
+    """``out[m]`` = L(e^{jω_m T}) of instant ``idx[m]`` from the plant's (θ_m, ω_m)/u there,
+    ``G[m, :]`` (:func:`plant_points`): k_θ·G_θ + k_ω·G_ω."""
+    T = args[11]
     for m in range(idx.size):
-        out[m] = _loop_at(args, idx[m], omega[m], M, r)
+        z = cmath.exp(1j * omega[m] * T)
+        kt, kr = _controller_at(args, idx[m], z, 1.0 / z)
+        out[m] = kt * G[m, 0] + kr * G[m, 1]
 
 
 @njit(inline="always", **JIT_OPTIONS)

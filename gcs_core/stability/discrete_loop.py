@@ -32,7 +32,7 @@ from ..digital import (DigitalController, DigitalControllerSpec, DiscreteStacked
 from ..digital.controller import chain_arguments
 from ..model import LoopModel, StackedSS
 from ..model.statespace import _second_order_ss, _select_io, plant_statespace, series
-from . import discrete_kernels
+from . import discrete_kernels, plant_store
 
 __all__ = ["DiscreteLoop", "discrete_loop", "sampler_plant", "hessenberg"]
 
@@ -164,16 +164,28 @@ class DiscreteLoop:
                                                float(ctl.feedthrough), float(p.sample_s), int(p.d), bool(p.f > 0)))
         return self.__dict__["_args"]
 
+    def plant_store(self):
+        """The :class:`~gcs_core.stability.plant_store.PlantPointStore` of this loop's sampled
+        plant (shared by every loop with the same plant: only the controller differs)."""
+        if "_store" not in self.__dict__:
+            p = self.parts
+            object.__setattr__(self, "_store", plant_store.store_for(
+                self.H, self.g_new, self.g_old, self.c, self.D, sample_s=p.sample_s, delay_samples=p.d,
+                fractional=p.f > 0))
+        return self.__dict__["_store"]
+
     def L(self, idx, omega) -> np.ndarray:
         """L(e^{jωT}) at the points (``idx[m]``, ``omega[m]``) [rad/s], shape of ``omega``: the
-        fused kernel ``discrete_kernels.loop_points``, split over the threads."""
+        plant from :meth:`plant_store` (the points it does not hold by :meth:`plant_response`),
+        the controller and the sum in the kernel ``discrete_kernels.loop_from_plant``."""
         shape = np.shape(omega)
         idx = np.ascontiguousarray(np.broadcast_to(np.asarray(idx, np.int64), shape).ravel())
         w = np.ascontiguousarray(np.asarray(omega, float).ravel())
+        G = np.ascontiguousarray(self.plant_store().response(idx, w, self.plant_response))
         out = np.empty(w.size, dtype=complex)
         args = self.kernel_args()
-        threads.split(w.size, lambda lo, hi: discrete_kernels.loop_points(args, idx[lo:hi], w[lo:hi], out[lo:hi]),
-                      min_part=2048)
+        threads.split(w.size, lambda lo, hi: discrete_kernels.loop_from_plant(
+            args, idx[lo:hi], w[lo:hi], G[lo:hi], out[lo:hi]), min_part=4096)
         return out.reshape(shape)
 
     def L_numpy(self, idx, omega) -> np.ndarray:

@@ -1,0 +1,137 @@
+"""The sampled plant's response at frequency points, kept per plant from one analysis to the next.
+
+The sampled-data analysis evaluates the loop L = k_θ·G_θ + k_ω·G_ω at about 90 000 points for the
+sample vehicle (``discrete.discrete_grid``), and the plant part G, one Hessenberg solve per point
+(``discrete_kernels.plant_points``), is nine tenths of that work.  The plant does not change when
+only the controller does (a Q/R or filter edit in the app, the tuner's designs), and the grid's
+points are then mostly the same: its base and clusters come from the plant's modes and the
+filter sections, and the bisection halves the same intervals where the bending modes move L.  So
+each plant keeps a :class:`PlantPointStore` of the points it was evaluated at, and a later
+analysis computes only the points it does not hold.
+
+A point is (instant, ω) and matches only exactly (same instant, same float ω), so a result is the
+same whether its points came from the store or were computed (``tests/core/test_plant_store.py``).
+The stores are keyed by the bytes of the plant's Hessenberg data, the sample time and the delay
+(:func:`store_for`); the last :data:`STORES` plants are kept, each up to :data:`MAX_POINTS`
+points (beyond, it starts again from the points of the call), about 5 MB for the sample's plant.
+Safe to share between threads (the app's sessions): a lookup reads an immutable snapshot, a
+merge replaces it under a lock.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["PlantPointStore", "store_for", "clear", "STORES", "MAX_POINTS"]
+
+#: Plants kept (least recently used dropped first).
+STORES = 4
+#: Points kept per plant.
+MAX_POINTS = 400_000
+#: Sort key of a point: instant·ROW + ln ω (ln ω of a positive double is within ±745).
+ROW = 2048.0
+
+
+@dataclass(frozen=True)
+class _Points:
+    key: np.ndarray
+    idx: np.ndarray
+    omega: np.ndarray
+    G: np.ndarray
+
+
+_EMPTY = _Points(np.zeros(0), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 2), complex))
+
+
+def _keys(idx, omega):
+    return idx * ROW + np.log(omega)
+
+
+class PlantPointStore:
+    """G (m, ny) of one plant at the points it was asked for, sorted by (instant, ω)."""
+
+    def __init__(self):
+        self._points = _EMPTY
+        self._lock = threading.Lock()
+
+    @property
+    def size(self) -> int:
+        return int(self._points.key.size)
+
+    def response(self, idx: np.ndarray, omega: np.ndarray, compute) -> np.ndarray:
+        """G at the points (``idx[m]``, ``omega[m]`` [rad/s]): those held, and
+        ``compute(idx, omega)`` → (k, ny) for the others, which are then kept (a call with a point
+        at ω ≤ 0 or not finite is computed whole and not kept)."""
+        idx = np.asarray(idx, np.int64)
+        omega = np.asarray(omega, float)
+        if not np.all((omega > 0.0) & np.isfinite(omega)):  # no key: computed, not kept
+            return np.asarray(compute(idx, omega))
+        snap = self._points
+        hit = np.zeros(idx.size, bool)
+        G = None
+        if snap.key.size:
+            G = np.empty((idx.size, snap.G.shape[1]), complex)
+            pos = np.searchsorted(snap.key, _keys(idx, omega))
+            for off in (0, 1):  # two points with equal keys: the exact match is at pos or pos + 1
+                p = np.minimum(pos + off, snap.key.size - 1)
+                ok = ~hit & (snap.idx[p] == idx) & (snap.omega[p] == omega)
+                G[ok] = snap.G[p[ok]]
+                hit |= ok
+        miss = np.flatnonzero(~hit)
+        if miss.size:
+            new = np.asarray(compute(idx[miss], omega[miss]))
+            if G is None:
+                G = np.empty((idx.size, new.shape[1]), complex)
+            G[miss] = new
+            self._add(idx[miss], omega[miss], new)
+        return G
+
+    def _add(self, idx, omega, G) -> None:
+        key = _keys(idx, omega)
+        o = np.argsort(key, kind="stable")
+        key, idx, omega, G = key[o], idx[o], omega[o], G[o]
+        with self._lock:
+            old = self._points
+            if old.key.size + key.size > MAX_POINTS:
+                old = _EMPTY
+            at = np.searchsorted(old.key, key)
+            pts = _Points(np.insert(old.key, at, key), np.insert(old.idx, at, idx), np.insert(old.omega, at, omega),
+                          np.insert(old.G, at, G, axis=0) if old.G.shape[1] == G.shape[1] else G)
+            for a in (pts.key, pts.idx, pts.omega, pts.G):
+                a.flags.writeable = False
+            self._points = pts
+
+
+_STORES: OrderedDict = OrderedDict()
+_LOCK = threading.Lock()
+
+
+def store_for(*arrays, sample_s: float, delay_samples: int, fractional: bool) -> PlantPointStore:
+    """The store of the plant given by ``arrays`` (its Hessenberg data, in a fixed order), the
+    sample time [s] and the delay (whole samples, fractional part or not)."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype}{a.shape}".encode())
+        h.update(a.tobytes())
+    key = (h.hexdigest(), float(sample_s), int(delay_samples), bool(fractional))
+    with _LOCK:
+        store = _STORES.get(key)
+        if store is None:
+            store = _STORES[key] = PlantPointStore()
+            while len(_STORES) > STORES:
+                _STORES.popitem(last=False)
+        else:
+            _STORES.move_to_end(key)
+        return store
+
+
+def clear() -> None:
+    """Forget every plant (the tests compare a cold and a warm analysis)."""
+    with _LOCK:
+        _STORES.clear()
