@@ -15,6 +15,11 @@ compiles a second, slower-to-build variant of each kernel, and it cannot overlap
 tasks as the stability analysis does.  The simulator on this pool and on ``prange`` take the same
 time (measurements in ``docs/simulation.md``).
 
+Whole analyses that do not depend on each other (the robustness cases, the continuous and the
+sampled-data analysis of one design) run at the same time through :func:`concurrently`, on
+threads of their own: an analysis holds the GIL between its kernels (numpy, Python), so one keeps
+two CPUs about 70 % busy, and two at once fill the gaps.
+
 ``SPLIT = False`` keeps every kernel call in the calling thread (the tests and the benchmarks
 compare both); the CPUs counted are those this process may run on (``os.sched_getaffinity``).
 """
@@ -22,9 +27,10 @@ compare both); the CPUs counted are those this process may run on (``os.sched_ge
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor, wait
 
-__all__ = ["SPLIT", "MIN_PART", "n_cpus", "pool", "split"]
+__all__ = ["SPLIT", "MIN_PART", "n_cpus", "pool", "split", "concurrently"]
 
 #: split kernel calls over the threads (False: every call in the calling thread)
 SPLIT = True
@@ -64,3 +70,29 @@ def split(n: int, call, min_part: int | None = None) -> list:
     finally:
         wait(jobs)  # the parts write into the caller's arrays: never return while one still runs
     return [first] + [j.result() for j in jobs]
+
+
+_INSIDE = threading.local()
+
+
+def concurrently(calls) -> list:
+    """``[call() for call in calls]``, each call on a thread of its own (at most one per CPU), and
+    in the calling thread when there is one call, one CPU, ``SPLIT`` is off, or the caller is
+    itself a call of :func:`concurrently` (no nesting: the CPUs are already busy).  Every call
+    finishes before this returns; then the exception of the first call that raised (in the order
+    of ``calls``) is raised.  The kernels' parts are leaf tasks of :func:`pool`, so the calls cannot
+    deadlock it, and each result is the one a lone call gives (:func:`split` is bit-identical)."""
+    calls = list(calls)
+    if len(calls) < 2 or n_cpus() < 2 or not SPLIT or getattr(_INSIDE, "on", False):
+        return [c() for c in calls]
+
+    def run(call):
+        _INSIDE.on = True
+        try:
+            return call()
+        finally:
+            _INSIDE.on = False
+
+    with ThreadPoolExecutor(max_workers=min(len(calls), n_cpus()), thread_name_prefix="gcs-concurrent") as ex:
+        futures = [ex.submit(run, c) for c in calls]
+    return [f.result() for f in futures]

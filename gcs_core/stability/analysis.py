@@ -18,7 +18,7 @@ from ..model import LoopModel, StackedSS, loop_model_from_design, open_loop_stat
 from ..model.loop import format_instants
 from ..project import Requirements
 from .. import threads
-from .discrete import DiscreteStabilityResult, analyze_discrete, discrete_columns
+from .discrete import DiscreteStabilityResult, analyze_discrete, check_rate_against_crossover, discrete_columns
 from .describing import LimitCycle, df_locus, nozzle_nonlinearities, predict_limit_cycles
 from .fastloop import LoopEvaluator
 from .grid import FrequencyGrid, adaptive_grid
@@ -375,12 +375,27 @@ def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = No
     """
     model = loop_model_from_design(design_result, time_shift_s=time_shift_s, scale=scale)
     project = design_result.project
-    result = analyze_model(model, project.requirements, zeros=zeros, limit_cycle_instants=limit_cycle_instants,
-                           frequency_range=project.analysis.frequency_range, grid_options=grid_options)
-    if mode_dispersions:
-        result = with_mode_worst_case(result, project, frequency_range=project.analysis.frequency_range,
-                                      grid_options=grid_options)
+
+    def continuous():
+        result = analyze_model(model, project.requirements, zeros=zeros, limit_cycle_instants=limit_cycle_instants,
+                               frequency_range=project.analysis.frequency_range, grid_options=grid_options)
+        if mode_dispersions:
+            result = with_mode_worst_case(result, project, frequency_range=project.analysis.frequency_range,
+                                          grid_options=grid_options)
+        return result
+
     spec = project.digital_controller
     if spec is None:
-        return result
-    return replace(result, discrete=analyze_discrete(model, spec, project.requirements, continuous=result))
+        return continuous()
+
+    def sampled():  # its error, if any, is raised after the check of the rate against the crossover
+        try:
+            return analyze_discrete(model, spec, project.requirements)
+        except Exception as exc:  # noqa: BLE001 - re-raised below
+            return exc
+
+    result, discrete = threads.concurrently([continuous, sampled])
+    check_rate_against_crossover(spec, model, result)
+    if isinstance(discrete, Exception):
+        raise discrete
+    return replace(result, discrete=discrete)

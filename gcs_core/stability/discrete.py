@@ -36,7 +36,7 @@ from . import discrete_kernels
 from .discrete_loop import DiscreteLoop, discrete_loop
 
 __all__ = ["DiscreteStabilityResult", "AliasedMode", "DiscreteGrid", "analyze_discrete", "discrete_grid", "discrete_columns",
-           "folded_rad_s"]
+           "check_rate_against_crossover", "folded_rad_s"]
 
 #: Points of the dense cluster around each apparent mode / section feature, and its half-width
 #: relative to the frequency (as the continuous grid).
@@ -142,11 +142,10 @@ def discrete_grid(loop: DiscreteLoop, per_decade: int = 20, passes: int = 12, ma
         cl = cen[:, :, None] + sig[:, :, None] * np.sinh(u_max[:, :, None] * u[None, None, :])
         pts.append(cl.reshape(n, -1))
     W = np.concatenate(pts, axis=1)
-    I = np.broadcast_to(np.arange(n)[:, None], W.shape)
-    ok = np.isfinite(W) & (W >= w_lo[:, None]) & (W <= top)
-    idx, w = I[ok], W[ok]
-    o = np.lexsort((w, idx))
-    idx, w = idx[o], w[o]
+    W = np.where(np.isfinite(W) & (W >= w_lo[:, None]) & (W <= top), W, np.inf)
+    W.sort(axis=1)  # row by row: the flattened points are sorted by (instant, ω)
+    ok = np.isfinite(W)
+    idx, w = np.broadcast_to(np.arange(n)[:, None], W.shape)[ok], W[ok]
     keep = np.ones(idx.size, bool)
     keep[1:] = (idx[1:] != idx[:-1]) | (w[1:] > w[:-1] * (1.0 + 1e-12))
     idx, w = idx[keep], w[keep]
@@ -550,7 +549,7 @@ class DiscreteStabilityResult:
         return head + "; min " + ", ".join(parts) + f"; aliased bending modes at {n_al} instants; {req}"
 
 
-def _check_crossover(spec: DigitalControllerSpec, model: LoopModel, continuous) -> None:
+def check_rate_against_crossover(spec: DigitalControllerSpec, model: LoopModel, continuous) -> None:
     """Refuse a period whose Nyquist frequency is not above the rigid crossover: the highest
     continuous 0 dB crossing below 0.75× the first bending mode (all crossings without modes)."""
     gc = continuous.crossings.gain
@@ -572,7 +571,7 @@ def analyze_discrete(model: LoopModel, spec: DigitalControllerSpec, requirements
     from .analysis import _requirement_values, requirement_passes  # the continuous analysis' rules
 
     if continuous is not None:
-        _check_crossover(spec, model, continuous)
+        check_rate_against_crossover(spec, model, continuous)
     loop = discrete_loop(model, spec)
     n = model.n
     g = discrete_grid(loop, **(grid_options or {}))

@@ -83,6 +83,17 @@ def hessenberg(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return H, Q
 
 
+def _hessenberg_of(parts: ZOHDelayParts):
+    """:func:`hessenberg` of ``parts.Phi``, kept on ``parts`` (``zoh_delay_parts`` returns the same
+    object for the same plant, so a controller change does not transform Φ again)."""
+    if "_hessenberg" not in parts.__dict__:
+        H, Q = hessenberg(parts.Phi)
+        for a in (H, Q):
+            a.flags.writeable = False
+        object.__setattr__(parts, "_hessenberg", (np.ascontiguousarray(H), Q))
+    return parts.__dict__["_hessenberg"]
+
+
 @dataclass(frozen=True)
 class DiscreteLoop:
     """The sampled open loop u → y (closed loop u = −y) at n instants.
@@ -228,7 +239,7 @@ def discrete_loop(model: LoopModel, spec: DigitalControllerSpec) -> DiscreteLoop
     parts = zoh_delay_parts(plant.A, plant.B, spec.sample_s, delay)
     ctl = build_digital_controller(spec, model.KP, model.KI, model.KD, model.integrator_on, t_s=model.t_s,
                                    **chain_arguments(model.filters))
-    H, Q = hessenberg(parts.Phi)
+    H, Q = _hessenberg_of(parts)
     Qt = np.swapaxes(Q, 1, 2)
     c = np.ascontiguousarray(plant.C @ Q)
     g_new = np.ascontiguousarray((Qt @ parts.Gamma_new)[:, :, 0])

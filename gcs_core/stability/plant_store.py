@@ -15,7 +15,9 @@ The stores are keyed by the bytes of the plant's Hessenberg data, the sample tim
 (:func:`store_for`); the last :data:`STORES` plants are kept, each up to :data:`MAX_POINTS`
 points (beyond, it starts again from the points of the call), about 5 MB for the sample's plant.
 Safe to share between threads (the app's sessions): a lookup reads an immutable snapshot, a
-merge replaces it under a lock.
+merge replaces it under a lock.  The points an analysis computes are merged at the next
+analysis' first lookup (:data:`MERGE_QUERY`), so the O(size) merge happens once per analysis, not
+once per call.
 """
 
 from __future__ import annotations
@@ -33,6 +35,11 @@ __all__ = ["PlantPointStore", "store_for", "clear", "STORES", "MAX_POINTS"]
 STORES = 4
 #: Points kept per plant.
 MAX_POINTS = 400_000
+#: The computed points wait in a list and are merged into the sorted points once per analysis: at
+#: the first lookup of at least MERGE_QUERY points (an analysis' first grid call), or when
+#: MERGE_PENDING points are waiting.
+MERGE_QUERY = 4096
+MERGE_PENDING = 100_000
 #: Sort key of a point: instant·ROW + ln ω (ln ω of a positive double is within ±745).
 ROW = 2048.0
 
@@ -57,11 +64,14 @@ class PlantPointStore:
 
     def __init__(self):
         self._points = _EMPTY
+        self._pending: list[tuple] = []  # computed, not merged yet
+        self._n_pending = 0
         self._lock = threading.Lock()
 
     @property
     def size(self) -> int:
-        return int(self._points.key.size)
+        """Points held (merged or waiting)."""
+        return int(self._points.key.size) + self._n_pending
 
     def response(self, idx: np.ndarray, omega: np.ndarray, compute) -> np.ndarray:
         """G at the points (``idx[m]``, ``omega[m]`` [rad/s]): those held, and
@@ -69,8 +79,10 @@ class PlantPointStore:
         at ω ≤ 0 or not finite is computed whole and not kept)."""
         idx = np.asarray(idx, np.int64)
         omega = np.asarray(omega, float)
-        if not np.all((omega > 0.0) & np.isfinite(omega)):  # no key: computed, not kept
+        if idx.size == 0 or not np.all((omega > 0.0) & np.isfinite(omega)):  # no key: computed, not kept
             return np.asarray(compute(idx, omega))
+        if self._pending and (idx.size >= MERGE_QUERY or self._n_pending >= MERGE_PENDING):
+            self.merge()
         snap = self._points
         hit = np.zeros(idx.size, bool)
         G = None
@@ -92,16 +104,26 @@ class PlantPointStore:
         return G
 
     def _add(self, idx, omega, G) -> None:
-        key = _keys(idx, omega)
-        o = np.argsort(key, kind="stable")
-        key, idx, omega, G = key[o], idx[o], omega[o], G[o]
         with self._lock:
+            self._pending.append((idx, omega, G))
+            self._n_pending += idx.size
+
+    def merge(self) -> None:
+        """Merge the pending points into the sorted snapshot (one O(size) copy for all of them)."""
+        with self._lock:
+            if not self._pending:
+                return
+            idx, omega, G = (np.concatenate(x) for x in zip(*self._pending))
+            self._pending, self._n_pending = [], 0
+            key = _keys(idx, omega)
+            o = np.argsort(key, kind="stable")
+            key, idx, omega, G = key[o], idx[o], omega[o], G[o]
             old = self._points
-            if old.key.size + key.size > MAX_POINTS:
-                old = _EMPTY
+            if old.key.size + key.size > MAX_POINTS or old.G.shape[1] != G.shape[1]:
+                old = _Points(old.key[:0], old.idx[:0], old.omega[:0], np.zeros((0, G.shape[1]), complex))
             at = np.searchsorted(old.key, key)
             pts = _Points(np.insert(old.key, at, key), np.insert(old.idx, at, idx), np.insert(old.omega, at, omega),
-                          np.insert(old.G, at, G, axis=0) if old.G.shape[1] == G.shape[1] else G)
+                          np.insert(old.G, at, G, axis=0))
             for a in (pts.key, pts.idx, pts.omega, pts.G):
                 a.flags.writeable = False
             self._points = pts

@@ -9,7 +9,6 @@ vehicle by the given factors.  The cases come from ``analysis.time_shifts_s`` an
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,21 +76,6 @@ def robustness_cases(project) -> tuple[RobustnessCase, ...]:
     return tuple(cases)
 
 
-def _concurrently(calls) -> list:
-    """``[call() for call in calls]``, the calls on threads of their own (at most one per CPU).
-
-    Each analysis already splits its kernels over :func:`gcs_core.threads.pool`, but between them
-    it runs numpy and Python with the GIL held, so one analysis keeps two CPUs about 70 % busy;
-    two at once fill the gaps.  The kernels' parts are leaf tasks of the pool, so the callers
-    cannot deadlock it, and each result is the one a lone call gives (``threads.split`` is
-    bit-identical)."""
-    calls = list(calls)
-    if len(calls) < 2 or threads.n_cpus() < 2 or not threads.SPLIT:
-        return [c() for c in calls]
-    with ThreadPoolExecutor(max_workers=min(len(calls), threads.n_cpus()), thread_name_prefix="gcs-case") as ex:
-        return [f.result() for f in [ex.submit(c) for c in calls]]
-
-
 def _case_calls(design_result, cases, kw):
     kw = {"zeros": False, **kw}
     return [lambda c=c: analyze(design_result, time_shift_s=c.time_shift_s, scale=dict(c.scale) or None, **kw)
@@ -100,14 +84,14 @@ def _case_calls(design_result, cases, kw):
 
 def run_robustness(design_result, cases=None, **kw) -> RobustnessResult:
     """:func:`analyze` for each case (default: the project's; zeros left out unless ``kw`` says),
-    the cases at the same time (:func:`_concurrently`); ``kw`` goes to ``analyze``."""
+    the cases at the same time (:func:`gcs_core.threads.concurrently`); ``kw`` goes to ``analyze``."""
     cases = robustness_cases(design_result.project) if cases is None else tuple(cases)
-    return RobustnessResult(cases, tuple(_concurrently(_case_calls(design_result, cases, kw))))
+    return RobustnessResult(cases, tuple(threads.concurrently(_case_calls(design_result, cases, kw))))
 
 
 def analyze_with_robustness(design_result, cases=None, **kw) -> tuple[StabilityResult, RobustnessResult]:
     """(``analyze(design_result, **kw)``, ``run_robustness(design_result, cases, **kw)``), all the
     analyses at the same time: what ``gcs analyze`` and ``gcs run`` report."""
     cases = robustness_cases(design_result.project) if cases is None else tuple(cases)
-    results = _concurrently([lambda: analyze(design_result, **kw)] + _case_calls(design_result, cases, kw))
+    results = threads.concurrently([lambda: analyze(design_result, **kw)] + _case_calls(design_result, cases, kw))
     return results[0], RobustnessResult(cases, tuple(results[1:]))

@@ -70,12 +70,16 @@ def test_points_match_only_exactly():
     idx = np.array([0, 0, 0, 5])
     G = store.response(idx, w, compute)
     np.testing.assert_array_equal(G, compute(idx, w))
+    store.merge()  # a small call leaves its points waiting; an analysis' big first call merges them
     calls.clear()
     q_idx, q_w = np.array([0, 0, 5, 0, 1]), np.array([np.nextafter(1.0, 2.0), 1.0, 3.0, 2.5, 1.0])
     G = store.response(q_idx, q_w, compute)
     np.testing.assert_array_equal(G, compute(q_idx, q_w)[:, :])
     assert calls[0] == 2  # only (0, 2.5) and (1, 1.0) were not held
     assert store.size == 6
+    store.merge()
+    assert store.response(q_idx, q_w, lambda i, w: pytest.fail("a held point was computed again")) == \
+        pytest.approx(G, abs=0)
     # ω ≤ 0 has no key: computed, not kept
     G0 = store.response(np.array([0]), np.array([0.0]), compute)
     assert G0[0, 1] == 0 and store.size == 6
@@ -103,3 +107,9 @@ def test_threads_share_a_store():
         np.testing.assert_array_equal(G, compute(idx, w))
     again = store.response(*sets[3], lambda i, w: pytest.fail("a held point was computed again"))
     np.testing.assert_array_equal(again, out[3])
+
+
+def test_an_empty_query_has_the_plant_shape():
+    store = plant_store.PlantPointStore()
+    G = store.response(np.zeros(0, np.int64), np.zeros(0), lambda i, w: np.zeros((0, 2), complex))
+    assert G.shape == (0, 2) and G.dtype == complex

@@ -1,4 +1,4 @@
-"""The robustness cases run at the same time (``robustness._concurrently``): each result is the one
+"""The robustness cases run at the same time (``gcs_core.threads.concurrently``): each result is the one
 a lone analysis of that case gives, to the bit, whatever the threads do."""
 
 from __future__ import annotations
@@ -43,3 +43,27 @@ def test_concurrent_cases_equal_lone_analyses(cases_design, monkeypatch, cpus):
         _same(r, s)
     # the cases differ from each other (the test would pass on four copies of one analysis otherwise)
     assert len({r.gm_low_db.tobytes() for r in rob.results}) == 4
+
+
+def test_a_sampled_design_analyses_both_ways_at_once_with_the_lone_results(cases_design, monkeypatch):
+    """analyze() runs the continuous and the sampled-data analysis at the same time; each equals
+    the lone analysis, and a rate whose Nyquist frequency is below the crossover is still refused
+    with the crossover error (checked after both have run)."""
+    from gcs_core.errors import InputError
+    from gcs_core.model import loop_model_from_design
+    from gcs_core.stability import analyze_model
+    from gcs_core.stability.discrete import analyze_discrete
+
+    project = cases_design.project.updated("controller", {"sample_s": 0.01})
+    sampled = design(project)
+    monkeypatch.setattr(threads, "n_cpus", lambda: 2)
+    both = analyze(sampled, mode_dispersions=False)
+    model = loop_model_from_design(sampled)
+    lone = analyze_model(model, project.requirements, frequency_range=project.analysis.frequency_range)
+    _same(both, lone)
+    d = analyze_discrete(model, project.digital_controller, project.requirements, continuous=lone)
+    for f in ("stable", "gm_low_db", "gm_high_db", "pm_deg", "delay_margin_s"):
+        np.testing.assert_array_equal(getattr(both.discrete, f), getattr(d, f), err_msg=f)
+    slow = design(project.updated("controller", {"sample_s": 2.0}))
+    with pytest.raises(InputError, match="controller.sample_s.*crossover"):
+        analyze(slow, mode_dispersions=False)
