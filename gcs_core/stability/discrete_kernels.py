@@ -33,7 +33,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .loop_kernels import JIT_OPTIONS
+from .loop_kernels import JIT_OPTIONS, illinois_point, illinois_update
 
 __all__ = ["plant_points", "loop_from_plant", "refine_crossings"]
 
@@ -167,20 +167,9 @@ def refine_crossings(args, idx, a, b, fa, fb, is_phase, ph_l, L_l, target, iters
         for _ in range(iters):
             if done:
                 break
-            denom = yb - ya
-            if abs(denom) > 0:
-                x = (xa * yb - xb * ya) / denom
-            else:
-                x = 0.5 * (xa + xb)
-            lo, hi = min(xa, xb), max(xa, xb)
-            if (x < lo) or (x > hi) or not np.isfinite(x):
-                x = 0.5 * (xa + xb)
+            x = illinois_point(xa, xb, ya, yb)
             yc = _crossing_f(_loop_at(args, i, math.exp(x), M, r_), is_phase[r], ph_l[r], L_l[r], target[r])
-            if yc * yb < 0:
-                xa, ya = xb, yb
-            else:
-                ya = 0.5 * ya
-            xb, yb = x, yc
+            xa, xb, ya, yb = illinois_update(xa, xb, ya, yb, x, yc)
             done = (abs(xb - xa) < xtol) or (abs(yb) <= ftol)
         x = xb if abs(yb) <= abs(ya) else xa
         w_out[r] = math.exp(x)

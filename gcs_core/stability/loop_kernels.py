@@ -164,6 +164,32 @@ def _crossing_f(t, ci, cf, x, lin, is_phase, phi_l, rot, tau_deg, w_l, target):
     return math.log(ar) if ar > 0 else -np.inf
 
 
+@njit(inline="always", **_JIT)
+def illinois_point(xa, xb, ya, yb):
+    """The next point of the Illinois iteration on the bracket [xa, xb] (f(xa) = ya, f(xb) = yb,
+    xb the newest): the secant's root, the midpoint where the secant leaves the bracket."""
+    denom = yb - ya
+    if abs(denom) > 0:
+        c = (xa * yb - xb * ya) / denom
+    else:
+        c = 0.5 * (xa + xb)
+    lo, hi = min(xa, xb), max(xa, xb)
+    if (c < lo) or (c > hi) or not np.isfinite(c):
+        c = 0.5 * (xa + xb)
+    return c
+
+
+@njit(inline="always", **_JIT)
+def illinois_update(xa, xb, ya, yb, c, yc):
+    """The bracket after f(c) = yc: c replaces xb; xa becomes the old xb where the sign changed,
+    else its value is halved (the Illinois modification)."""
+    if yc * yb < 0:
+        xa, ya = xb, yb
+    else:
+        ya = 0.5 * ya
+    return xa, c, ya, yc
+
+
 @njit(**_JIT)
 def refine_crossings(table, ci, cf, idx, a, b, fa, fb, lin, is_phase, phi_l, a_l, tau_deg, w_l, target,
                      iters, xtol, ftol, w_out, gain_db, phase_deg):
@@ -180,20 +206,9 @@ def refine_crossings(table, ci, cf, idx, a, b, fa, fb, lin, is_phase, phi_l, a_l
         for _ in range(iters):
             if done:
                 break
-            denom = yb - ya
-            if abs(denom) > 0:
-                c = (xa * yb - xb * ya) / denom
-            else:
-                c = 0.5 * (xa + xb)
-            lo, hi = min(xa, xb), max(xa, xb)
-            if (c < lo) or (c > hi) or not np.isfinite(c):
-                c = 0.5 * (xa + xb)
+            c = illinois_point(xa, xb, ya, yb)
             yc = _crossing_f(t, ci, cf, c, li, ph, phi_l[r], rot, tau_deg, w_l[r], target[r])
-            if yc * yb < 0:
-                xa, ya = xb, yb
-            else:
-                ya = 0.5 * ya
-            xb, yb = c, yc
+            xa, xb, ya, yb = illinois_update(xa, xb, ya, yb, c, yc)
             done = (abs(xb - xa) < xtol) or (abs(yb) <= ftol)
         x = xb if abs(yb) <= abs(ya) else xa
         w = _crossing_w(x, li, w_l[r])
