@@ -24,15 +24,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import threads
 from ..digital import DigitalControllerSpec
 from ..model import LoopModel
 from ..model.loop import INTEGRATOR_OFF_POLE
 from ..model.statespace import closed_loop_matrix
 from ..project import Requirements
 from .grid import feature_band
-from .margins import CrossingTable, Crossings, _illinois, group_extreme, phase_margins, stability_interval, wrap180
-from .. import threads
 from . import discrete_kernels
+from .margins import CrossingTable, Crossings, _illinois, group_extreme, phase_margins, stability_interval, wrap180
 from .discrete_loop import DiscreteLoop, discrete_loop
 
 __all__ = ["DiscreteStabilityResult", "AliasedMode", "DiscreteGrid", "analyze_discrete", "discrete_grid", "discrete_columns",
