@@ -14,7 +14,7 @@ from bokeh.plotting import figure
 from . import palette
 
 __all__ = [
-    "T_LABEL", "time_figure", "line", "add_events", "add_windows", "add_hbands", "events_data",
+    "T_LABEL", "same_column", "set_data", "time_figure", "line", "add_events", "add_windows", "add_hbands", "events_data",
     "windows_data", "source", "nichols_grid", "nichols_exclusion_zones",
 ]
 
@@ -27,6 +27,54 @@ def source(src_name: str, **columns) -> ColumnDataSource:
     """A named ColumnDataSource (names are unique per session document)."""
     return ColumnDataSource(data={k: list(v) if not isinstance(v, np.ndarray) else v for k, v in columns.items()},
                             name=src_name)
+
+
+def same_column(a, b) -> bool:
+    """Whether two source columns hold the same values (NaN equal to NaN; a list equal to the
+    array of its values; a list of arrays, a ``multi_line`` column, array by array).  Any doubt
+    (incomparable values) is "not the same"."""
+    if a is b:
+        return True
+    try:
+        if len(a) != len(b):
+            return False
+        if not isinstance(a, np.ndarray) and not isinstance(b, np.ndarray):
+            try:
+                return bool(a == b)
+            except ValueError:  # a list of arrays: the truth of an array comparison is ambiguous
+                return all(same_column(x, y) for x, y in zip(a, b))
+        x, y = np.asarray(a), np.asarray(b)
+        if x.shape != y.shape or x.dtype.kind == "O" or y.dtype.kind == "O":
+            return False
+        if x.dtype.kind in "fc" or y.dtype.kind in "fc":
+            return x.dtype.kind in "fcib" and y.dtype.kind in "fcib" and bool(np.array_equal(x, y, equal_nan=True))
+        return x.dtype.kind == y.dtype.kind and bool(np.array_equal(x, y))
+    except (TypeError, ValueError):
+        return False
+
+
+def set_data(src: ColumnDataSource, data: dict) -> bool:
+    """Show ``data`` in ``src``, sending the browser only what changed.
+
+    Setting ``ColumnDataSource.data`` always sends the whole data (one ``PATCH-DOC`` message, whose
+    serialisation costs in proportion to the models of the document, ≈ 0.2 ms on the Stability
+    tab, even for an empty column): here nothing is sent when every column equals the shown one,
+    only the changed columns when the columns and their length stay the same (a Q/R change moves
+    the y values of a plot, not its time grid), and the whole data otherwise.  Returns whether
+    anything was sent."""
+    old = src.data
+    if old.keys() != data.keys():
+        src.data = data
+        return True
+    changed = {k: v for k, v in data.items() if not same_column(old[k], v)}
+    if not changed:
+        return False
+    n_old = {len(v) for v in old.values()}
+    if len(changed) < len(data) and n_old == {len(v) for v in data.values()} and len(n_old) == 1:
+        src.data.update(changed)
+    else:
+        src.data = data
+    return True
 
 
 def time_figure(title: str, y_label: str, *, x_range=None, height: int = 210, x_label: str = T_LABEL,

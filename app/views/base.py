@@ -14,7 +14,8 @@ from ..guard import guarded
 from ..state import ProjectState
 from ..usertext import html_text
 
-__all__ = ["guarded", "TabView", "markdown", "alert", "choice_options", "table", "bokeh", "SAFE_MARKDOWN"]
+__all__ = ["guarded", "TabView", "markdown", "alert", "html", "json_pane", "choice_options", "table", "bokeh",
+           "SAFE_MARKDOWN"]
 
 
 class TabView(pn.viewable.Viewer):
@@ -64,14 +65,67 @@ SAFE_MARKDOWN = {"renderer": "markdown-it", "renderer_options": {"html": False, 
                  "disable_math": True}
 
 
+class _TextOnly:
+    """A text pane whose new ``object`` sends its text alone.
+
+    On a change of ``object`` Panel's text panes set every property of their Bokeh model again
+    (and make new stylesheet models to compare): ≈ 0.45 ms a change, against ≈ 0.1 ms for the text
+    alone, and a Q/R change updates about ten texts.  The text is made by the pane's own
+    ``_transform_object`` and ``_process_param_change`` (the same rendering and escaping); a change
+    of any other rendering parameter takes Panel's full path.  ``priority = False``: ``pn.panel``
+    never picks these classes for an object."""
+
+    priority = False
+    _text_only = False
+
+    def _update_pane(self, *events) -> None:
+        self._text_only = all(e.name == "object" for e in events)
+        try:
+            super()._update_pane(*events)
+        finally:
+            self._text_only = False
+
+    def _update(self, ref, model) -> None:
+        if self._text_only:
+            model.update(**self._process_param_change({"object": self.object}))
+        else:
+            super()._update(ref, model)
+
+
+class _Markdown(_TextOnly, pn.pane.Markdown):
+    pass
+
+
+class _Alert(_TextOnly, pn.pane.Alert):
+    pass
+
+
+class _HTML(_TextOnly, pn.pane.HTML):
+    pass
+
+
+class _JSON(_TextOnly, pn.pane.JSON):
+    pass
+
+
 def markdown(text: str = "", **kw) -> pn.pane.Markdown:
     """A Markdown pane that cannot run scripts (see the module docstring)."""
-    return pn.pane.Markdown(text, **SAFE_MARKDOWN, **kw)
+    return _Markdown(text, **SAFE_MARKDOWN, **kw)
 
 
 def alert(text: str = "", **kw) -> pn.pane.Alert:
     """An Alert (a Markdown pane in a coloured box) that cannot run scripts."""
-    return pn.pane.Alert(text, **SAFE_MARKDOWN, **kw)
+    return _Alert(text, **SAFE_MARKDOWN, **kw)
+
+
+def html(text: str = "", **kw) -> pn.pane.HTML:
+    """An HTML pane for text the app writes (user text in it must be escaped: ``app.usertext``)."""
+    return _HTML(text, **kw)
+
+
+def json_pane(obj, **kw) -> pn.pane.JSON:
+    """A JSON pane (a collapsible tree of ``obj``)."""
+    return _JSON(obj, **kw)
 
 
 def choice_options(labels_to_values: dict) -> dict:

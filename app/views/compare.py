@@ -118,8 +118,8 @@ class CompareView(TabView):
         pin = self.state.pinned
         for k in GAIN_COLUMNS:
             gains = pin.design_result.gains if pin else None
-            self.src_pin[k].data = {"t": gains.t_s, "y": getattr(gains, k)} if pin else {"t": [], "y": []}
-        self.src_m_pin.data = self._margins(pin.stability if pin else None)
+            plots.set_data(self.src_pin[k], {"t": gains.t_s, "y": getattr(gains, k)} if pin else {"t": [], "y": []})
+        plots.set_data(self.src_m_pin, self._margins(pin.stability if pin else None))
         self._pin_cache = (pin, design_figures(pin.design_result, pin.stability) if pin else None)
         self.label.object = (f"**{md_text(pin.label)}** (dashed)" if pin else
                              "Nothing pinned: pin the current design, then keep tuning to compare.")
@@ -131,8 +131,8 @@ class CompareView(TabView):
             return
         gains = design_result.gains
         for k in GAIN_COLUMNS:
-            self.src_cur[k].data = {"t": gains.t_s, "y": getattr(gains, k)}
-        self.src_m_cur.data = self._margins(self.state.stability)
+            plots.set_data(self.src_cur[k], {"t": gains.t_s, "y": getattr(gains, k)})
+        plots.set_data(self.src_m_cur, self._margins(self.state.stability))
         self._update_design_table()
 
     def _update_design_table(self):
@@ -156,8 +156,8 @@ class CompareView(TabView):
         pin = s.pinned
         cur_runs = [r for r in s.scenario_results.values() if r.kind == "instant"]
         pin_runs = [r for r in (pin.scenario_results or {}).values() if r.kind == "instant"] if pin else []
-        self.src_r_cur.data = multi(cur_runs, "theta")
-        self.src_r_pin.data = multi(pin_runs, "theta")
+        plots.set_data(self.src_r_cur, multi(cur_runs, "theta"))
+        plots.set_data(self.src_r_pin, multi(pin_runs, "theta"))
         self.resp_note.object = (f"{len(cur_runs)} current and {len(pin_runs)} pinned response(s)." if cur_runs or pin_runs
                                  else "No responses yet: run simulations on the Performance tab (before and after "
                                  "pinning) to overlay them.")

@@ -75,29 +75,30 @@ class DatabaseView(TabView):
             return
         qa = db.q_alpha
         nan = np.full(db.t_s.shape, np.nan)
-        self.src.data = {
+        plots.set_data(self.src, {
             "t": db.t_s, "M_alpha": db["M_alpha"], "M_beta": db["M_beta"],
             "q_dyn": db.get("q_dyn") / 1e3 if "q_dyn" in db else nan,
             "q_alpha": qa / 1e3 if qa is not None else nan,
             "U": db.get("U") if "U" in db else nan,
-        }
+        })
         design_result = self.state.design_result
-        self.src_events.data = plots.events_data(db.events + tuple(
-            e for e in (design_result.events if design_result else ()) if e not in db.events))
+        plots.set_data(self.src_events, plots.events_data(db.events + tuple(
+            e for e in (design_result.events if design_result else ()) if e not in db.events)))
         tq = self.state.max_qalpha_time
-        self.src_qa.data = {"x": [tq] if tq is not None else [], "name": [f"max Qα {tq:.4g} s"] if tq is not None else []}
+        plots.set_data(self.src_qa, {"x": [tq] if tq is not None else [],
+                                     "name": [f"max Qα {tq:.4g} s"] if tq is not None else []})
         data = {"t": db.t_s}
         for i in range(1, db.n_bending + 1):
             data[f"f{i}"] = db.bending(i)["omega"] / (2 * np.pi)
         # add renderers for modes not drawn yet (a new database may have more modes)
         for i in range(len(self._bend_renderers) + 1, db.n_bending + 1):
-            self.src_bend.data = {**{k: [] for k in data}, "t": []}
+            plots.set_data(self.src_bend, {**{k: [] for k in data}, "t": []})
             self._bend_renderers.append(plots.line(self.f_bend, self.src_bend, "t", f"f{i}", f"bend{i}",
                                                    f"mode {i}", color=palette.bend_color(i)))
             plots.finish_legend(self.f_bend, "top_left")
         for i in range(db.n_bending + 1, len(self._bend_renderers) + 1):
             data[f"f{i}"] = np.full(db.t_s.shape, np.nan)
-        self.src_bend.data = data
+        plots.set_data(self.src_bend, data)
         warn = "".join(f"\n- ⚠ {md_text(public_message(w))}" for w in db.warnings)
         self.info.object = (f"**{md_text(public_message(db.source))}**: {db.n_instants} instants, t = {db.t_s[0]:g} … {db.t_s[-1]:g} s, "
                             f"{db.n_bending} bending mode(s), {len(db.events)} event(s)"

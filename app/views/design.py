@@ -299,10 +299,10 @@ class DesignView(TabView):
         lq = design_result.lq
         self.summary.object = lq_summary_markdown(lq)
         db = design_result.database
-        self.src_coef.data = {"t": db.t_s, "M_alpha": db["M_alpha"], "M_beta": db["M_beta"]}
-        self.src_td.data = {"x": [lq.t_design_s], "name": [f"design t = {lq.t_design_s:.4g} s"]}
+        plots.set_data(self.src_coef, {"t": db.t_s, "M_alpha": db["M_alpha"], "M_beta": db["M_beta"]})
+        plots.set_data(self.src_td, {"x": [lq.t_design_s], "name": [f"design t = {lq.t_design_s:.4g} s"]})
         p = lq.closed_loop_poles
-        self.src_poles.data = {"re": p.real, "im": p.imag}
+        plots.set_data(self.src_poles, {"re": p.real, "im": p.imag})
         r = float(np.max(np.abs(p))) * 1.15
         self.pfig.x_range.update(start=-r, end=0.15 * r)
         self.pfig.y_range.update(start=-0.6 * r, end=0.6 * r)

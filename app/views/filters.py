@@ -28,7 +28,7 @@ from .. import palette
 from .. import plots
 from ..filters import mode_bands, param_views
 from ..usertext import html_text, md_code, md_text, public_message
-from .base import TabView, bokeh, guarded, markdown, table
+from .base import TabView, bokeh, guarded, html, markdown, table
 from .design import LogSlider
 from .stability import MARGIN_CEILING_DB, MARGIN_CEILING_DEG, finite_or, verdict_html
 
@@ -221,7 +221,7 @@ class FiltersView(TabView):
             f.vspan(x="x", source=self.src_t, line_color=palette.SELECTED, line_width=1, line_dash="dashed")
             plots.finish_legend(f, "top_right")
         self.fg = fg
-        self.verdict = pn.pane.HTML("", sizing_mode="stretch_width", margin=(0, 5), name="flt-verdict")
+        self.verdict = html("", sizing_mode="stretch_width", margin=(0, 5), name="flt-verdict")
         self.watch(self._update_editor, ["project", "design_restored", "loaded_version"])
         self.watch(self._update_bode, ["project", "design_result"])
         self.watch(self._update_margins, ["stability"])
@@ -371,15 +371,15 @@ class FiltersView(TabView):
             return  # the same inputs at the same instant: the plot already shows them
         self._bode_shown = shown
         ti = float(t[i])
-        self.src_t.data = {"x": [ti]}
+        plots.set_data(self.src_t, {"x": [ti]})
         self.fm.title.text = f"Filter chain at t = {ti:g} s: magnitude"
         if chain is None or H is None:
-            self.src_bode.data = {"w": w, "mag_db": np.zeros_like(w), "phase_deg": np.zeros_like(w)}
-            self.src_sections.data = {"xs": [], "mag": [], "phase": [], "color": [], "name": []}
+            plots.set_data(self.src_bode, {"w": w, "mag_db": np.zeros_like(w), "phase_deg": np.zeros_like(w)})
+            plots.set_data(self.src_sections, {"xs": [], "mag": [], "phase": [], "color": [], "name": []})
         else:
             h = H[i]
-            self.src_bode.data = {"w": w, "mag_db": 20 * np.log10(np.maximum(np.abs(h), 1e-300)),
-                                  "phase_deg": np.rad2deg(np.unwrap(np.angle(h)))}
+            plots.set_data(self.src_bode, {"w": w, "mag_db": 20 * np.log10(np.maximum(np.abs(h), 1e-300)),
+                                           "phase_deg": np.rad2deg(np.unwrap(np.angle(h)))})
             one = chain.select([i])
             xs, mag, ph, color, name = [], [], [], [], []
             for k in range(chain.K) if chain.K > 1 else ():
@@ -389,14 +389,14 @@ class FiltersView(TabView):
                 ph.append(np.rad2deg(np.unwrap(np.angle(hk))))
                 color.append(SECTION_COLORS[k % len(SECTION_COLORS)])
                 name.append(chain.names[k])
-            self.src_sections.data = {"xs": xs, "mag": mag, "phase": ph, "color": color, "name": name}
-        self.src_bands.data = {"x0": [b.lo for b in bands], "x1": [b.hi for b in bands],
-                               "n0": [b.nominal[0] for b in bands], "n1": [b.nominal[1] for b in bands],
-                               "color": [palette.bend_color(b.mode) for b in bands],
-                               "label": [f"mode {b.mode}" for b in bands], "xl": [b.lo for b in bands]}
+            plots.set_data(self.src_sections, {"xs": xs, "mag": mag, "phase": ph, "color": color, "name": name})
+        plots.set_data(self.src_bands, {"x0": [b.lo for b in bands], "x1": [b.hi for b in bands],
+                                        "n0": [b.nominal[0] for b in bands], "n1": [b.nominal[1] for b in bands],
+                                        "color": [palette.bend_color(b.mode) for b in bands],
+                                        "label": [f"mode {b.mode}" for b in bands], "xl": [b.lo for b in bands]})
         spec = s.project.digital_controller
-        self.src_nyquist.data = ({"x": [spec.nyquist_rad_s], "label": ["Nyquist π/T"]} if spec is not None
-                                 else {"x": [], "label": []})
+        plots.set_data(self.src_nyquist, {"x": [spec.nyquist_rad_s], "label": ["Nyquist π/T"]} if spec is not None
+                                          else {"x": [], "label": []})
         self.fm.x_range.update(start=float(w[0]), end=float(w[-1]))
         band_txt = "; ".join(f"mode {b.mode}: {b.nominal[0]:.3g}–{b.nominal[1]:.3g} rad/s over the flight"
                              + (f", {b.lo:.3g}–{b.hi:.3g} rad/s with its dispersion box"
@@ -413,20 +413,20 @@ class FiltersView(TabView):
                                    if self.state.stability_error else "")
             return
         t = st.t_s
-        self.src_m.data = {"t": t, "gm_low": finite_or(st.gm_low_db, MARGIN_CEILING_DB),
-                           "gm_high": finite_or(st.gm_high_db, MARGIN_CEILING_DB),
-                           "pm": finite_or(np.abs(st.pm_deg), MARGIN_CEILING_DEG)}
+        plots.set_data(self.src_m, {"t": t, "gm_low": finite_or(st.gm_low_db, MARGIN_CEILING_DB),
+                                    "gm_high": finite_or(st.gm_high_db, MARGIN_CEILING_DB),
+                                    "pm": finite_or(np.abs(st.pm_deg), MARGIN_CEILING_DEG)})
         xs, ys, color, name = [], [], [], []
         for j in range(st.n_modes):
             xs.append(t)
             ys.append(np.where(np.isfinite(st.bend_peak_db[:, j]), st.bend_peak_db[:, j], np.nan))
             color.append(palette.bend_color(j + 1))
             name.append(f"mode {j + 1} peak")
-        self.src_flex.data = {"xs": xs, "ys": ys, "color": color, "name": name}
+        plots.set_data(self.src_flex, {"xs": xs, "ys": ys, "color": color, "name": name})
         req = st.requirements
         for k, v in (("gm", max(req.get("gm_low_db", 0.0), req.get("gm_high_db", 0.0)) or None),
                      ("pm", req.get("pm_deg")), ("flex", req.get("flex_gain_db"))):
-            self.src_req[k].data = {"y": [float(v)] if v is not None else []}
+            plots.set_data(self.src_req[k], {"y": [float(v)] if v is not None else []})
         parts = [f"min {k} {v:.3g} at {tw:g} s" for k, (v, tw) in st.minima().items() if k != "delay_margin_s"]
         self.verdict.object = f"{verdict_html(st)} — {html_text(', '.join(parts))}"
 

@@ -63,7 +63,6 @@ class GainsView(TabView):
         self.watch(self._update_table, ["pending"])
         self._static_key = None
         self._table_for = None
-        self._t = None
         self._update()
         self._layout = pn.Row(
             pn.Column(*[bokeh(f) for f in figs], self.caption, sizing_mode="stretch_width"),
@@ -83,41 +82,38 @@ class GainsView(TabView):
         if design_result is None:
             return
         g = design_result.gains
-        same_t = self._t is not None and np.array_equal(self._t, g.t_s)
-        for k in GAIN_COLUMNS:
-            if same_t:  # only y changed: send one column, not two
-                self.src[k].data.update(y=getattr(g, k))
-            else:
-                self.src[k].data = {"t": g.t_s, "y": getattr(g, k)}
-        self._t = g.t_s
+        for k in GAIN_COLUMNS:  # on the same time grid only y is sent
+            plots.set_data(self.src[k], {"t": g.t_s, "y": getattr(g, k)})
         fi = design_result.fault_inspection
         for k in ("KP", "KD"):
             unc = getattr(g, f"{k}_uncapped")
             show = bool(np.any(g.capped))
-            self.src_unc[k].data = {"t": g.t_s if show else [], "y": unc if show else []}
+            plots.set_data(self.src_unc[k], {"t": g.t_s if show else [], "y": unc if show else []})
             if fi is not None:
                 flag = fi.attitude_flag if k == "KP" else fi.gyro_flag
-                self.src_flag[k].data = {"t": g.t_s[flag], "y": unc[flag]}
+                plots.set_data(self.src_flag[k], {"t": g.t_s[flag], "y": unc[flag]})
                 cap = fi.signed_cap(k)
                 finite = np.isfinite(cap)
-                self.src_cap[k].data = {"t": g.t_s[finite], "y": cap[finite]}
+                plots.set_data(self.src_cap[k], {"t": g.t_s[finite], "y": cap[finite]})
             else:
-                self.src_flag[k].data = {"t": [], "y": []}
-                self.src_cap[k].data = {"t": [], "y": []}
+                plots.set_data(self.src_flag[k], {"t": [], "y": []})
+                plots.set_data(self.src_cap[k], {"t": [], "y": []})
         edits = self.state.gain_edits
         for k in GAIN_COLUMNS:
             ts = [t for c, t, _ in edits if c == k]
-            self.src_edit[k].data = {"t": ts, "y": list(np.interp(ts, g.t_s, getattr(g, k))) if ts else []}
+            plots.set_data(self.src_edit[k], {"t": ts,
+                                              "y": list(np.interp(ts, g.t_s, getattr(g, k))) if ts else []})
         windows = integrator_windows(design_result)
         held = gain_hold_windows(design_result)
         tq = self.state.max_qalpha_time
         key = (id(design_result.database), str(windows), str(held), design_result.events, tq)
         if key != self._static_key:  # events, windows and max Qα only change with the project or database
             self._static_key = key
-            self.src_off.data = plots.windows_data(windows)
-            self.src_hold.data = plots.windows_data(held)
-            self.src_events.data = plots.events_data(design_result.events)
-            self.src_qa.data = {"x": [tq] if tq is not None else [], "name": ["max Qα"] if tq is not None else []}
+            plots.set_data(self.src_off, plots.windows_data(windows))
+            plots.set_data(self.src_hold, plots.windows_data(held))
+            plots.set_data(self.src_events, plots.events_data(design_result.events))
+            plots.set_data(self.src_qa, {"x": [tq] if tq is not None else [],
+                                         "name": ["max Qα"] if tq is not None else []})
         self._update_table()
         self._update_caption(g, fi, edits)
 

@@ -167,9 +167,9 @@ class MonteCarloView(TabView):
         self.add_dispersions.visible = not disp
         req = project.requirements
         lim = req.nozzle_max_deg if req.nozzle_max_deg is not None else float(np.rad2deg(project.max_deflection_rad))
-        self.limit_src["nozzle"].data = {"x": [lim]}
-        self.limit_src["gm"].data = {"x": [v for v in (req.gm_low_db, req.gm_high_db) if v is not None]}
-        self.limit_src["pm"].data = {"x": [req.pm_deg] if req.pm_deg is not None else []}
+        plots.set_data(self.limit_src["nozzle"], {"x": [lim]})
+        plots.set_data(self.limit_src["gm"], {"x": [v for v in (req.gm_low_db, req.gm_high_db) if v is not None]})
+        plots.set_data(self.limit_src["pm"], {"x": [req.pm_deg] if req.pm_deg is not None else []})
 
     def _run(self, event):
         self.state.run_montecarlo(runs=self.runs.value, seed=self.seed.value, chunk_size=self.chunk.value,
@@ -204,8 +204,8 @@ class MonteCarloView(TabView):
         self.results.visible = run is not None
         if run is None:
             for src in self.hist_src.values():
-                src.data = {"left": [], "right": [], "count": []}
-            self.src_scatter.data = {"x": [], "y": [], "run": [], "color": [], "verdict": []}
+                plots.set_data(src, {"left": [], "right": [], "count": []})
+            plots.set_data(self.src_scatter, {"x": [], "y": [], "run": [], "color": [], "verdict": []})
             return
         res, summ = run.result, run.result.summary
         self.stats.value = mc_statistics_frame(run)
@@ -222,10 +222,10 @@ class MonteCarloView(TabView):
             for c in cols:
                 if c in res.columns:
                     h = res.histogram(c)
-                    self.hist_src[c].data = plots.histogram_columns(h.edges, h.counts)
+                    plots.set_data(self.hist_src[c], plots.histogram_columns(h.edges, h.counts))
                     left_out = max(left_out, h.n_nonfinite)
                 else:
-                    self.hist_src[c].data = {"left": [], "right": [], "count": []}
+                    plots.set_data(self.hist_src[c], {"left": [], "right": [], "count": []})
             title = next(t for n, t, _, _ in HISTOGRAMS if n == name)
             f.title.text = title + (f" — {left_out} run(s) without a crossing left out" if left_out else "")
         inputs = list(summ["inputs"]) or ["run"]
@@ -244,8 +244,8 @@ class MonteCarloView(TabView):
         if run is None or self.sx.value is None or self.sy.value is None:
             return
         sc = run.result.scatter(self.sx.value, self.sy.value)
-        self.src_scatter.data = {"x": sc.x, "y": sc.y, "run": sc.run,
-                                 "color": [palette.SERIES[0] if p else palette.FAIL for p in sc.passed],
-                                 "verdict": ["pass" if p else "fail" for p in sc.passed]}
+        plots.set_data(self.src_scatter, {"x": sc.x, "y": sc.y, "run": sc.run,
+                                          "color": [palette.SERIES[0] if p else palette.FAIL for p in sc.passed],
+                                          "verdict": ["pass" if p else "fail" for p in sc.passed]})
         self.f_scatter.xaxis.axis_label = axis_label(self.sx.value)
         self.f_scatter.yaxis.axis_label = axis_label(self.sy.value)

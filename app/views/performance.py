@@ -131,7 +131,7 @@ class PerformanceView(TabView):
         lim = float(np.rad2deg(project.max_deflection_rad))
         req = project.requirements.nozzle_max_deg
         lim = req if req is not None else lim
-        self.src_band.data = {"y0": [lim, -BIG], "y1": [BIG, -lim]}
+        plots.set_data(self.src_band, {"y0": [lim, -BIG], "y1": [BIG, -lim]})
         self.note.object = (f"Choose instants and/or project scenarios, then **Run simulations** (a worker thread; "
                             f"the app stays responsive). Nozzle band ±{lim:g}° (shaded beyond). "
                             + ("The project has no scenarios: add them to the project file to run full flights."
@@ -160,15 +160,15 @@ class PerformanceView(TabView):
         res = self.state.scenario_results
         inst = [r for r in res.values() if r.kind == "instant"]
         fl = [r for r in res.values() if r.kind == "flight"]
-        self.src_th.data = multi(inst, "theta")
+        plots.set_data(self.src_th, multi(inst, "theta"))
         ref = multi(inst, "theta_ref")
-        self.src_ref.data = ref
-        self.src_noz.data = multi(inst, "nozzle")
+        plots.set_data(self.src_ref, ref)
+        plots.set_data(self.src_noz, multi(inst, "nozzle"))
         err = multi(fl, "theta")
         refs = multi(fl, "theta_ref")
         err["ys"] = [a - b for a, b in zip(refs["ys"], err["ys"])]
-        self.src_fth.data = err
-        self.src_fnoz.data = multi(fl, "nozzle")
+        plots.set_data(self.src_fth, err)
+        plots.set_data(self.src_fnoz, multi(fl, "nozzle"))
         self.plots_inst.visible = bool(inst)
         self.plots_flight.visible = bool(fl)
         df = self.state.indexes_frame()

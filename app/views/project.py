@@ -13,7 +13,7 @@ from gcs_core.design.gains import format_integrator_off
 from gcs_core.digital.spec import describe_controller
 
 from ..usertext import download_name, md_text
-from .base import TabView, guarded, markdown
+from .base import TabView, guarded, json_pane, markdown
 
 
 class ProjectView(TabView):
@@ -48,7 +48,7 @@ class ProjectView(TabView):
                                           "border-radius": "4px"})
         self._pending = None
         self.summary = markdown("", sizing_mode="stretch_width")
-        self.json = pn.pane.JSON({}, depth=2, theme="light", sizing_mode="stretch_width", height=420)
+        self.json = json_pane({}, depth=2, theme="light", sizing_mode="stretch_width", height=420)
         self.watch(self._update, ["project", "modified", "loaded_version"])
         self._update()
         self._layout = pn.Column(

@@ -17,7 +17,7 @@ from gcs_core.stability import NicholsData, StabilityResult, root_locus
 from .. import palette
 from .. import plots
 from ..usertext import html_text, public_message
-from .base import TabView, bokeh, guarded, markdown
+from .base import TabView, bokeh, guarded, html, markdown
 
 #: Margins above this are drawn at the ceiling (an infinite margin: no crossing bounds it).
 MARGIN_CEILING_DB = 40.0
@@ -64,7 +64,7 @@ class StabilityView(TabView):
                                            sizing_mode="stretch_width", css_classes=["gcs-stab-time"])
         self.jump = pn.widgets.Select(name="jump to", options=[JUMP_PROMPT], value=JUMP_PROMPT, width=260,
                                       css_classes=["gcs-stab-jump"])
-        self.verdict = pn.pane.HTML("", sizing_mode="stretch_width", name="stab-verdict", margin=(0, 5))
+        self.verdict = html("", sizing_mode="stretch_width", name="stab-verdict", margin=(0, 5))
         self.time.param.watch(guarded(s, "instant")(lambda e: self._set_time(e.new)), "value")
         self.jump.param.watch(guarded(s, "instant")(self._jumped), "value")
 
@@ -258,24 +258,24 @@ class StabilityView(TabView):
         # pole–zero map
         keep = ~st.poles_hidden
         tt = np.broadcast_to(t[:, None], st.poles.shape)
-        self.src_poles.data = {"re": st.poles.real[keep], "im": st.poles.imag[keep], "t": tt[keep]}
+        plots.set_data(self.src_poles, {"re": st.poles.real[keep], "im": st.poles.imag[keep], "t": tt[keep]})
         if st.zeros is not None:
             zv = st.zeros_valid & np.isfinite(st.zeros)
             tz = np.broadcast_to(t[:, None], st.zeros.shape)
-            self.src_zeros.data = {"re": st.zeros.real[zv], "im": st.zeros.imag[zv], "t": tz[zv]}
+            plots.set_data(self.src_zeros, {"re": st.zeros.real[zv], "im": st.zeros.imag[zv], "t": tz[zv]})
         self.mapper.update(low=float(t[0]), high=float(t[-1]))
         # margins
-        self.src_m.data = {"t": t, "gm_low": finite_or(st.gm_low_db, MARGIN_CEILING_DB),
-                           "gm_high": finite_or(st.gm_high_db, MARGIN_CEILING_DB),
-                           "pm": finite_or(np.abs(st.pm_deg), MARGIN_CEILING_DEG),
-                           "dm": finite_or(st.delay_margin_s * 1e3, 1e4)}
+        plots.set_data(self.src_m, {"t": t, "gm_low": finite_or(st.gm_low_db, MARGIN_CEILING_DB),
+                                    "gm_high": finite_or(st.gm_high_db, MARGIN_CEILING_DB),
+                                    "pm": finite_or(np.abs(st.pm_deg), MARGIN_CEILING_DEG),
+                                    "dm": finite_or(st.delay_margin_s * 1e3, 1e4)})
         req = st.requirements
         p = st.passes
         for k, col, y in (("gm_low", "gm_low_db", st.gm_low_db), ("gm_high", "gm_high_db", st.gm_high_db),
                           ("pm", "pm_deg", np.abs(st.pm_deg))):
             fail = ~p[col] if col in p else ~p["stable"]
             ceiling = MARGIN_CEILING_DEG if k == "pm" else MARGIN_CEILING_DB
-            self.src_fail[k].data = {"t": t[fail], "y": finite_or(y, ceiling)[fail]}
+            plots.set_data(self.src_fail[k], {"t": t[fail], "y": finite_or(y, ceiling)[fail]})
         gm_req = max(req.get("gm_low_db", 0.0), req.get("gm_high_db", 0.0))
         pm_req = req.get("pm_deg")
         fl = req.get("flex_gain_db")
@@ -285,10 +285,10 @@ class StabilityView(TabView):
         new_static = static != self._static_key
         self._static_key = static
         if new_static:
-            self.src_band["gm"].data = {"y0": [-BIG] if gm_req else [], "y1": [gm_req] if gm_req else []}
-            self.src_band["pm"].data = {"y0": [-BIG] if pm_req else [], "y1": [pm_req] if pm_req else []}
-            self.src_band["flex"].data = {"y0": [fl] if fl is not None else [],
-                                          "y1": [BIG] if fl is not None else []}
+            plots.set_data(self.src_band["gm"], {"y0": [-BIG] if gm_req else [], "y1": [gm_req] if gm_req else []})
+            plots.set_data(self.src_band["pm"], {"y0": [-BIG] if pm_req else [], "y1": [pm_req] if pm_req else []})
+            plots.set_data(self.src_band["flex"], {"y0": [fl] if fl is not None else [],
+                                                   "y1": [BIG] if fl is not None else []})
         n = st.n_modes
         data = {"t": t}
         fails_t, fails_y = [], []
@@ -301,7 +301,7 @@ class StabilityView(TabView):
         self._add_flex_lines(n)
         for j in range(n + 1, len(self._flex_renderers) + 1):
             data[f"m{j}"] = np.full(t.size, np.nan)
-        self.src_flex.data = data
+        plots.set_data(self.src_flex, data)
         worst = self._update_flex_worst(st)
         peaks = np.concatenate([st.bend_peak_db.ravel(), worst])
         peaks = peaks[np.isfinite(peaks)]
@@ -309,10 +309,10 @@ class StabilityView(TabView):
             lo = min(float(peaks.min()), fl if fl is not None else 0.0) - 5
             hi = max(float(peaks.max()), fl if fl is not None else 0.0) + 5
             self.ff.y_range.update(start=max(lo, -100.0), end=min(hi, 60.0))
-        self.src_fail["flex"].data = {"t": fails_t, "y": fails_y}
+        plots.set_data(self.src_fail["flex"], {"t": fails_t, "y": fails_y})
         self._update_digital(st)
         if new_static:
-            self.src_events.data = plots.events_data(design_result.events)
+            plots.set_data(self.src_events, plots.events_data(design_result.events))
         # verdict and jumps
         self.verdict.object = f"{verdict_html(st)} — {html_text(st.summary().split(';')[0])}"
         boxes = bool(self.state.project.analysis.mode_dispersions)
@@ -336,9 +336,9 @@ class StabilityView(TabView):
         self.jump.value = JUMP_PROMPT
         # design-instant Nichols curve
         w, g, ph = self._nichols(st).at(t_design)
-        self.src_nic_design.data = {"phase": ph, "gain": g, "omega": w}
+        plots.set_data(self.src_nic_design, {"phase": ph, "gain": g, "omega": w})
         if new_static:
-            self.src_zone.data = plots.nichols_exclusion_zones(self.state.project.requirements)
+            plots.set_data(self.src_zone, plots.nichols_exclusion_zones(self.state.project.requirements))
         self._update_selected()
 
     def _project_modes(self) -> int:
@@ -390,8 +390,8 @@ class StabilityView(TabView):
         empty = {"t": [], "lo": [], "hi": [], "k": [], "c": [], "pc": []}
         for j, src in enumerate(self.src_flex_worst):
             d = datas[j] if j < n else None
-            src.data = d if d is not None else empty
-        self.src_fail["flex_worst"].data = {"t": fails_t, "y": fails_y}
+            plots.set_data(src, d if d is not None else empty)
+        plots.set_data(self.src_fail["flex_worst"], {"t": fails_t, "y": fails_y})
         return np.array([], float) if mw is None else mw.peak_db[:, mw.dispersed].ravel()
 
     def _fit_nichols(self, ph, g):
@@ -446,17 +446,17 @@ class StabilityView(TabView):
             r.visible = sampled
         self.plane.visible = self.digital_note.visible = sampled
         if not sampled:
-            self.src_md.data = {"t": [], "gm_low": [], "gm_high": [], "pm": []}
-            self.src_zpoles.data = {"re": [], "im": [], "t": []}
+            plots.set_data(self.src_md, {"t": [], "gm_low": [], "gm_high": [], "pm": []})
+            plots.set_data(self.src_zpoles, {"re": [], "im": [], "t": []})
             self.plane.value = "s-plane"
             self._show_plane("s-plane")
             return
-        self.src_md.data = {"t": d.t_s, "gm_low": finite_or(d.gm_low_db, MARGIN_CEILING_DB),
-                            "gm_high": finite_or(d.gm_high_db, MARGIN_CEILING_DB),
-                            "pm": finite_or(np.abs(d.pm_deg), MARGIN_CEILING_DEG)}
+        plots.set_data(self.src_md, {"t": d.t_s, "gm_low": finite_or(d.gm_low_db, MARGIN_CEILING_DB),
+                                     "gm_high": finite_or(d.gm_high_db, MARGIN_CEILING_DB),
+                                     "pm": finite_or(np.abs(d.pm_deg), MARGIN_CEILING_DEG)})
         keep = ~d.poles_hidden
         tt = np.broadcast_to(d.t_s[:, None], d.poles.shape)
-        self.src_zpoles.data = {"re": d.poles.real[keep], "im": d.poles.imag[keep], "t": tt[keep]}
+        plots.set_data(self.src_zpoles, {"re": d.poles.real[keep], "im": d.poles.imag[keep], "t": tt[keep]})
         spec = self.state.project.digital_controller
         rows = [f"| mode {m.mode} | {m.t_first_s:g} – {m.t_last_s:g} s ({m.n_instants} instants) | "
                 f"{m.folded_min_rad_s:.4g} – {m.folded_max_rad_s:.4g} rad/s | {m.max_gain_db:.3g} dB |"
@@ -484,16 +484,17 @@ class StabilityView(TabView):
         if self.time.value != t:
             self.time.value = t
         keep = ~st.poles_hidden[i]
-        self.src_sel_poles.data = {"re": st.poles[i, keep].real, "im": st.poles[i, keep].imag}
+        plots.set_data(self.src_sel_poles, {"re": st.poles[i, keep].real, "im": st.poles[i, keep].imag})
         if st.discrete is not None:
             dk = ~st.discrete.poles_hidden[i]
-            self.src_sel_zpoles.data = {"re": st.discrete.poles[i, dk].real, "im": st.discrete.poles[i, dk].imag}
+            zp = st.discrete.poles[i, dk]
+            plots.set_data(self.src_sel_zpoles, {"re": zp.real, "im": zp.imag})
         if st.zeros is not None:
             zv = st.zeros_valid[i] & np.isfinite(st.zeros[i])
-            self.src_sel_zeros.data = {"re": st.zeros[i, zv].real, "im": st.zeros[i, zv].imag}
+            plots.set_data(self.src_sel_zeros, {"re": st.zeros[i, zv].real, "im": st.zeros[i, zv].imag})
         w, g, ph = self._nichols(st).at(t)
-        self.src_nic.data = {"phase": ph, "gain": g, "omega": w}
-        self.src_sel_t.data = {"x": [t], "name": [f"t = {t:g} s"]}
+        plots.set_data(self.src_nic, {"phase": ph, "gain": g, "omega": w})
+        plots.set_data(self.src_sel_t, {"x": [t], "name": [f"t = {t:g} s"]})
         self.nic.title.text = (f"Nichols at t = {t:g} s: gm {st.gm_low_db[i]:.1f}/{st.gm_high_db[i]:.1f} dB, "
                                f"pm {st.pm_deg[i]:.1f}°")
         self._fit_nichols(ph, g)
@@ -504,8 +505,8 @@ class StabilityView(TabView):
         rl = self._rl_cache[1]
         keep = ~rl.hidden
         logk = np.broadcast_to(np.log10(rl.k)[:, None], rl.poles.shape)
-        self.src_rl.data = {"re": rl.poles.real[keep], "im": rl.poles.imag[keep], "logk": logk[keep]}
-        self.src_rl_ol.data = {"re": rl.ol_poles.real, "im": rl.ol_poles.imag}
-        self.src_rl_z.data = {"re": rl.zeros.real, "im": rl.zeros.imag}
+        plots.set_data(self.src_rl, {"re": rl.poles.real[keep], "im": rl.poles.imag[keep], "logk": logk[keep]})
+        plots.set_data(self.src_rl_ol, {"re": rl.ol_poles.real, "im": rl.ol_poles.imag})
+        plots.set_data(self.src_rl_z, {"re": rl.zeros.real, "im": rl.zeros.imag})
         nom = ~st.poles_hidden[i]
-        self.src_rl_nom.data = {"re": st.poles[i, nom].real, "im": st.poles[i, nom].imag}
+        plots.set_data(self.src_rl_nom, {"re": st.poles[i, nom].real, "im": st.poles[i, nom].imag})
