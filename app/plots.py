@@ -14,7 +14,7 @@ from bokeh.plotting import figure
 from . import palette
 
 __all__ = [
-    "T_LABEL", "same_column", "set_data", "time_figure", "line", "add_events", "add_windows", "add_hbands", "events_data",
+    "T_LABEL", "same_column", "set_data", "nice_ceil", "time_figure", "line", "add_events", "add_windows", "add_hbands", "events_data",
     "windows_data", "source", "nichols_grid", "nichols_exclusion_zones",
 ]
 
@@ -75,6 +75,21 @@ def set_data(src: ColumnDataSource, data: dict) -> bool:
     else:
         src.data = data
     return True
+
+
+#: Mantissas of :func:`nice_ceil` (a 1-1.25-1.5-2-2.5-3-4-5-6-8 series: steps of at most 25 %).
+NICE_STEPS = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+
+
+def nice_ceil(x: float) -> float:
+    """The smallest ``m·10^k ≥ x`` with ``m`` in :data:`NICE_STEPS` (``x`` > 0): a figure framed
+    on it keeps its axes while a slider moves the data a little (no range sent, no axis jump).
+    Zero, a negative or a non-finite ``x`` comes back as it is."""
+    if not (x > 0 and np.isfinite(x)):
+        return float(x)
+    k = np.floor(np.log10(x))
+    m = x / 10.0 ** k
+    return float(next(v for v in NICE_STEPS if v >= m * (1 - 1e-12)) * 10.0 ** k)
 
 
 def time_figure(title: str, y_label: str, *, x_range=None, height: int = 210, x_label: str = T_LABEL,

@@ -18,6 +18,11 @@
    own, as the visible tab of a session is), a
    performance run and a pinned design (so the Performance and Compare views have curves), then
    ``--updates`` R changes: design, stability, views and the serialisation of the changes, median.
+   ``--profile-views`` adds the breakdown per view: the time of its updates (its own, without
+   the views its update set off) and of the serialisation of its document's changes, and the
+   number of ``PATCH-DOC`` messages it sends, per R change (median); "app" is the document of
+   the sidebar and the first tab (Project).  A view's time includes its updates set off by the
+   end of the request (``pending``: the gain table), which the state's "views" figure does not.
 
 ``--before REV`` exports that commit (``git archive``, ``bench_startup.trees_to_measure``) and runs
 the same measurement on it in a subprocess of the same interpreter, ``--rounds`` times in turn with
@@ -119,17 +124,51 @@ def first_render(R: float | None = None) -> dict:
     return out
 
 
-def updates(n: int) -> dict:
-    """``n`` R changes with every view shown (see the module docstring) [ms], medians."""
+class ViewTimer:
+    """Time of each view's updates [ms] (``TabView._request``, the one door of a state change into
+    a view), exclusive: an update that sets off another view's counts for that one."""
+
+    def __init__(self):
+        from app.views.base import TabView
+
+        self.ms: dict[str, float] = {}
+        self._stack: list[list] = []
+        request = TabView._request
+        timer = self
+
+        def timed(view, fn):
+            t0 = time.perf_counter()
+            timer._stack.append([type(view).__name__, 0.0])
+            try:
+                request(view, fn)
+            finally:
+                name, inner = timer._stack.pop()
+                dt = (time.perf_counter() - t0) * 1e3
+                timer.ms[name] = timer.ms.get(name, 0.0) + dt - inner
+                if timer._stack:
+                    timer._stack[-1][1] += dt
+
+        TabView._request = timed
+
+    def take(self) -> dict:
+        out, self.ms = self.ms, {}
+        return out
+
+
+def updates(n: int, per_view: bool = False) -> dict:
+    """``n`` R changes with every view shown (see the module docstring) [ms], medians; with
+    ``per_view``, also the breakdown per view."""
     import numpy as np
 
     from app.layout import build_app
 
     import panel as pn
 
+    timer = ViewTimer() if per_view else None
     app = build_app()
     st = app._gcs_state
     views = app._gcs_tabs.all_views()
+    names = ["app"] + [type(v).__name__.removesuffix("View") for v in views[1:]]
     # each view in a document of its own, with the sidebar in the first: in the server the tabs are
     # dynamic (a session's document holds the visible tab only), and serialising a change costs
     # in proportion to the models of its document
@@ -141,42 +180,56 @@ def updates(n: int) -> dict:
     st.pin()
     for p in patches:
         p.flush()
+    if timer:
+        timer.take()
     rows = []
     for R in np.geomspace(0.1, 2.0, n):
         st.set_R(float(R))
-        ser = sum(p.flush() for p in patches)
+        n_messages = [len(p.events) for p in patches]
+        sers = [p.flush() for p in patches]
+        ser = sum(sers)
         t = st.timing
-        rows.append({"design": t["design_ms"], "stability": t["stability_ms"], "views": t["views_ms"],
-                     "serialise": ser, "total": t["total_ms"] + ser})
+        row = {"design": t["design_ms"], "stability": t["stability_ms"], "views": t["views_ms"],
+               "serialise": ser, "total": t["total_ms"] + ser}
+        if timer:
+            ms = timer.take()
+            for name, v, k, ser_ms in zip(names, views, n_messages, sers):
+                own = ms.pop(type(v).__name__, 0.0) if name != "app" else 0.0
+                row[f"{name}: view"] = own
+                row[f"{name}: serialise"] = ser_ms
+                row[f"{name}: messages"] = float(k)
+            row["app: view"] = sum(ms.values())  # the sidebar's controls and the first tab (Project)
+        rows.append(row)
     return {k: statistics.median(r[k] for r in rows) for k in rows[0]}
 
 
-def measure(repeat: int, n_updates: int) -> dict:
+def measure(repeat: int, n_updates: int, per_view: bool = False) -> dict:
     first_render()  # warm: imports, numba kernels, the shared sample (and its analysed design)
     out = {}
     for label, R in (("first render", None), ("first render, own R", 0.3)):
         renders = [first_render(None if R is None else R + 0.01 * k) for k in range(repeat)]
         out.update({f"{label}: {k}": statistics.median(r[k] for r in renders) for k in renders[0]})
-    out.update({f"update: {k}": v for k, v in updates(n_updates).items()})
+    out.update({f"update: {k}": v for k, v in updates(n_updates, per_view).items()})
     out["load average"] = os.getloadavg()[0]
     return out
 
 
-def measure_trees(trees: dict, rounds: int, repeat: int, n_updates: int) -> dict:
+def measure_trees(trees: dict, rounds: int, repeat: int, n_updates: int, per_view: bool = False) -> dict:
     """:func:`measure_tree` on every tree, ``rounds`` times in turn (so that a change of the
     machine's load hits every tree alike); the median of the rounds."""
     runs = {name: [] for name in trees}
     for _ in range(rounds):
         for name, tree in trees.items():
-            runs[name].append(measure_tree(tree, repeat, n_updates))
+            runs[name].append(measure_tree(tree, repeat, n_updates, per_view))
     return {name: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for name, rs in runs.items()}
 
 
-def measure_tree(tree: Path, repeat: int, n_updates: int) -> dict:
+def measure_tree(tree: Path, repeat: int, n_updates: int, per_view: bool = False) -> dict:
     """:func:`measure` on ``tree`` in a fresh process of this interpreter."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     r = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--tree", str(tree), "--json",
-                        "--repeat", str(repeat), "--updates", str(n_updates)],
+                        "--repeat", str(repeat), "--updates", str(n_updates)]
+                       + (["--profile-views"] if per_view else []),
                        env=env, cwd=tree, capture_output=True, text=True)
     if r.returncode != 0:
         raise RuntimeError(f"the measurement of {tree} failed:\n{r.stderr[-3000:]}")
@@ -189,19 +242,21 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5, help="fresh sessions of the first render")
     ap.add_argument("--updates", type=int, default=15, help="R changes with every view shown")
     ap.add_argument("--rounds", type=int, default=2, help="fresh processes per tree, the trees in turn")
+    ap.add_argument("--profile-views", action="store_true",
+                    help="the update's time, serialisation and messages per view")
     ap.add_argument("--tree", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.json:  # one tree, in this process
         _setup(args.tree or ROOT)
-        print(json.dumps(measure(args.repeat, args.updates)))
+        print(json.dumps(measure(args.repeat, args.updates, args.profile_views)))
         return 0
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from bench_startup import trees_to_measure
 
     with tempfile.TemporaryDirectory(prefix="gcs-bench-views-") as work:
         trees = trees_to_measure(args.before, Path(work))
-        res = measure_trees(trees, args.rounds, args.repeat, args.updates)
+        res = measure_trees(trees, args.rounds, args.repeat, args.updates, args.profile_views)
     names = list(res)
     print(f"vls_pitch, in process, server time [ms], medians ({args.rounds} rounds of: first render of {args.repeat} "
           f"fresh sessions, {args.updates} R changes with every view shown)"
@@ -209,6 +264,8 @@ def main() -> int:
     width = max(len(k) for k in res[names[-1]]) + 2
     print(f"{'':{width}s}" + "".join(f"{n:>10s}" for n in names) + ("     after/before" if len(names) == 2 else ""))
     for key in res[names[-1]]:
+        if not all(key in res[n] for n in names):  # a figure the other tree does not measure
+            continue
         vals = [res[n][key] for n in names]
         line = f"{key:{width}s}" + "".join(f"{v:10.1f}" for v in vals)
         if len(vals) == 2 and key != "load average" and vals[0] > 0:

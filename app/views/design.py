@@ -303,6 +303,6 @@ class DesignView(TabView):
         plots.set_data(self.src_td, {"x": [lq.t_design_s], "name": [f"design t = {lq.t_design_s:.4g} s"]})
         p = lq.closed_loop_poles
         plots.set_data(self.src_poles, {"re": p.real, "im": p.imag})
-        r = float(np.max(np.abs(p))) * 1.15
+        r = plots.nice_ceil(float(np.max(np.abs(p))) * 1.15)  # a nice radius: the frame holds while R moves a little
         self.pfig.x_range.update(start=-r, end=0.15 * r)
         self.pfig.y_range.update(start=-0.6 * r, end=0.6 * r)

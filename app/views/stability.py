@@ -306,9 +306,10 @@ class StabilityView(TabView):
         peaks = np.concatenate([st.bend_peak_db.ravel(), worst])
         peaks = peaks[np.isfinite(peaks)]
         if peaks.size:
-            lo = min(float(peaks.min()), fl if fl is not None else 0.0) - 5
-            hi = max(float(peaks.max()), fl if fl is not None else 0.0) + 5
-            self.ff.y_range.update(start=max(lo, -100.0), end=min(hi, 60.0))
+            # on 5 dB steps: the frame holds while a Q/R change moves the peaks a little
+            lo = np.floor((min(float(peaks.min()), fl if fl is not None else 0.0) - 5) / 5) * 5
+            hi = np.ceil((max(float(peaks.max()), fl if fl is not None else 0.0) + 5) / 5) * 5
+            self.ff.y_range.update(start=max(float(lo), -100.0), end=min(float(hi), 60.0))
         plots.set_data(self.src_fail["flex"], {"t": fails_t, "y": fails_y})
         self._update_digital(st)
         if new_static:
@@ -405,10 +406,11 @@ class StabilityView(TabView):
                                 end=min(50.0, float(np.ceil(g[ok].max() / 10) * 10)))
 
     def _fit_pz(self, poles):
-        """Frame the poles that matter: the 80 % smallest in modulus (Padé and actuator poles are far out)."""
+        """Frame the poles that matter: the 80 % smallest in modulus (Padé and actuator poles are far
+        out), on a nice radius (the frame holds while a Q/R change moves the poles a little)."""
         if poles.size == 0:
             return
-        r = float(np.quantile(np.abs(poles), 0.8)) * 1.3 + 1e-3
+        r = plots.nice_ceil(float(np.quantile(np.abs(poles), 0.8)) * 1.3 + 1e-3)
         self.pz.x_range.update(start=-r, end=0.3 * r)
         self.pz.y_range.update(start=-r, end=r)
 
