@@ -20,7 +20,9 @@
    ``--updates`` R changes: design, stability, views and the serialisation of the changes, median.
    ``--profile-views`` adds the breakdown per view: the time of its updates (its own, without
    the views its update set off) and of the serialisation of its document's changes, and the
-   number of ``PATCH-DOC`` messages it sends, per R change (median); "app" is the document of
+   number of ``PATCH-DOC`` messages it sends, per R change (median), and how much of the
+   Stability view's time is the core's (results computed on first access: the loop zeros of
+   every instant, the root locus at the selected one); "app" is the document of
    the sidebar and the first tab (Project).  A view's time includes its updates set off by the
    end of the request (``pending``: the gain table), which the state's "views" figure does not.
 
@@ -126,15 +128,31 @@ def first_render(R: float | None = None) -> dict:
 
 class ViewTimer:
     """Time of each view's updates [ms] (``TabView._request``, the one door of a state change into
-    a view), exclusive: an update that sets off another view's counts for that one."""
+    a view), exclusive: an update that sets off another view's counts for that one; and, as
+    "core", the time of the core's results computed on first access inside the Stability view
+    (the loop zeros of every instant, the root locus at the selected one)."""
 
     def __init__(self):
+        import app.views.stability as stability_view
         from app.views.base import TabView
+        from gcs_core.stability.analysis import StabilityResult
 
         self.ms: dict[str, float] = {}
         self._stack: list[list] = []
         request = TabView._request
         timer = self
+
+        def core(fn):
+            def timed_core(*args, **kw):
+                t0 = time.perf_counter()
+                try:
+                    return fn(*args, **kw)
+                finally:
+                    timer.ms["core"] = timer.ms.get("core", 0.0) + (time.perf_counter() - t0) * 1e3
+            return timed_core
+
+        StabilityResult._zeros = core(StabilityResult._zeros)
+        stability_view.root_locus = core(stability_view.root_locus)
 
         def timed(view, fn):
             t0 = time.perf_counter()
@@ -193,6 +211,7 @@ def updates(n: int, per_view: bool = False) -> dict:
                "serialise": ser, "total": t["total_ms"] + ser}
         if timer:
             ms = timer.take()
+            row["Stability: of which core (loop zeros, root locus)"] = ms.pop("core", 0.0)
             for name, v, k, ser_ms in zip(names, views, n_messages, sers):
                 own = ms.pop(type(v).__name__, 0.0) if name != "app" else 0.0
                 row[f"{name}: view"] = own
