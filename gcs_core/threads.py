@@ -30,7 +30,9 @@ import os
 import threading
 from concurrent.futures import ThreadPoolExecutor, wait
 
-__all__ = ["SPLIT", "MIN_PART", "n_cpus", "pool", "split", "concurrently"]
+import numpy as np
+
+__all__ = ["SPLIT", "MIN_PART", "n_cpus", "pool", "split", "map_rows", "concurrently"]
 
 #: split kernel calls over the threads (False: every call in the calling thread)
 SPLIT = True
@@ -70,6 +72,18 @@ def split(n: int, call, min_part: int | None = None) -> list:
     finally:
         wait(jobs)  # the parts write into the caller's arrays: never return while one still runs
     return [first] + [j.result() for j in jobs]
+
+
+def map_rows(fn, *arrays, min_part: int = 64):
+    """``fn(*arrays)`` for a function of stacked rows (row i of the result from row i of each
+    array: a batched ``numpy.linalg`` call, whose LAPACK loops release the GIL), the rows split
+    over the threads by :func:`split`; the parts' results are joined along the first axis."""
+    n = arrays[0].shape[0]
+    parts = split(n, lambda lo, hi: fn(*(a[lo:hi] for a in arrays)), min_part=min_part)
+    if len(parts) == 1:
+        return parts[0]
+    kind = np.result_type(*parts)  # a part may come back real where another is complex (eigvals)
+    return np.concatenate([np.asarray(p, kind) for p in parts], axis=0)
 
 
 _INSIDE = threading.local()

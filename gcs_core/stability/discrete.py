@@ -261,10 +261,10 @@ def _crossings(loop: DiscreteLoop, g: DiscreteGrid, iters: int = 40, jit: bool =
 
 
 def _poles(loop: DiscreteLoop):
-    """Closed-loop poles z (n, N) of u = −y and the hidden mask (the integrator-off placeholder
-    z = e^{−T·INTEGRATOR_OFF_POLE})."""
+    """Closed-loop poles z (n, N) of u = −y (batched ``numpy.linalg.eigvals``, the instants split
+    over the threads) and the hidden mask (the integrator-off placeholder z = e^{−T·INTEGRATOR_OFF_POLE})."""
     ss = loop.statespace()
-    poles = np.linalg.eigvals(closed_loop_matrix(ss.as_stacked()))
+    poles = threads.map_rows(np.linalg.eigvals, closed_loop_matrix(ss.as_stacked())).astype(complex)
     hidden = np.zeros(poles.shape, bool)
     off = np.flatnonzero(~loop.model.integrator_on)
     if off.size:

@@ -35,7 +35,7 @@ from numba import njit
 
 from .loop_kernels import JIT_OPTIONS, illinois_point, illinois_update
 
-__all__ = ["plant_points", "loop_from_plant", "refine_crossings"]
+__all__ = ["plant_points", "loop_from_plant", "refine_crossings", "store_lookup"]
 
 
 @njit(inline="always", **JIT_OPTIONS)
@@ -174,3 +174,29 @@ def refine_crossings(args, idx, a, b, fa, fb, is_phase, ph_l, L_l, target, iters
         x = xb if abs(yb) <= abs(ya) else xa
         w_out[r] = math.exp(x)
         L_out[r] = _loop_at(args, i, w_out[r], M, r_)
+
+
+@njit(**JIT_OPTIONS)
+def store_lookup(key, s_idx, s_omega, s_G, q_key, q_idx, q_omega, G, hit):
+    """The points of ``plant_store.PlantPointStore``: for each query m (sort key ``q_key[m]``,
+    instant ``q_idx[m]``, ``q_omega[m]``), the held point with the same instant and the same ω
+    (exactly), found by binary search on the sorted ``key`` (the first key ≥ q_key[m] and the
+    one after it: two points can share a key); ``G[m, :]`` ← its values and ``hit[m]`` ← True,
+    else ``hit[m]`` ← False."""
+    n = key.size
+    for m in range(q_key.size):
+        lo, hi = 0, n
+        q = q_key[m]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if key[mid] < q:
+                lo = mid + 1
+            else:
+                hi = mid
+        hit[m] = False
+        for p in range(lo, min(lo + 2, n)):
+            if s_idx[p] == q_idx[m] and s_omega[p] == q_omega[m]:
+                for o in range(s_G.shape[1]):
+                    G[m, o] = s_G[p, o]
+                hit[m] = True
+                break

@@ -87,13 +87,11 @@ class PlantPointStore:
         hit = np.zeros(idx.size, bool)
         G = None
         if snap.key.size:
+            from . import discrete_kernels  # numba: imported where the analysis runs
+
             G = np.empty((idx.size, snap.G.shape[1]), complex)
-            pos = np.searchsorted(snap.key, _keys(idx, omega))
-            for off in (0, 1):  # two points with equal keys: the exact match is at pos or pos + 1
-                p = np.minimum(pos + off, snap.key.size - 1)
-                ok = ~hit & (snap.idx[p] == idx) & (snap.omega[p] == omega)
-                G[ok] = snap.G[p[ok]]
-                hit |= ok
+            discrete_kernels.store_lookup(snap.key, snap.idx, snap.omega, snap.G, _keys(idx, omega),
+                                          np.ascontiguousarray(idx), np.ascontiguousarray(omega), G, hit)
         miss = np.flatnonzero(~hit)
         if miss.size:
             new = np.asarray(compute(idx[miss], omega[miss]))

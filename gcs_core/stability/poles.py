@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import threads
 from ..model import LoopModel, StackedSS
 from ..model.loop import INTEGRATOR_OFF_POLE
 
@@ -72,11 +73,12 @@ def loop_zeros(model: LoopModel, ol: StackedSS, pole_scale=None) -> tuple[np.nda
     Nm = np.zeros((nx + 1, nx + 1))
     Nm[:nx, :nx] = np.eye(nx)
     if pole_scale is None:
-        pole_scale = np.max(np.abs(np.linalg.eigvals(ol.A)), axis=1)
+        pole_scale = np.max(np.abs(threads.map_rows(np.linalg.eigvals, ol.A)), axis=1)
     scale = np.maximum(pole_scale, 1.0)
     # σ: a real shift away from the spectrum's usual places, scaled per instant
     sigma = -0.61803398875 * scale
-    mu = np.linalg.eigvals(np.linalg.solve(M - sigma[:, None, None] * Nm, np.broadcast_to(Nm, M.shape)))
+    mu = threads.map_rows(lambda Ms: np.linalg.eigvals(np.linalg.solve(Ms, np.broadcast_to(Nm, Ms.shape))),
+                          M - sigma[:, None, None] * Nm)
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = sigma[:, None] + 1.0 / mu
     valid = np.isfinite(lam) & (np.abs(lam) <= ZERO_LIMIT_FACTOR * scale[:, None])

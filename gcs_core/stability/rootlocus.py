@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import threads
 from ..model import LoopModel, open_loop_statespace
 from .poles import hidden_mask, loop_zeros, scaled_closed_loop
 
@@ -49,7 +50,7 @@ def root_locus(model: LoopModel, t_s: float, k=None) -> RootLocus:
     ol = open_loop_statespace(m1)
     rep = type(ol)(np.repeat(ol.A, k.size, 0), np.repeat(ol.B, k.size, 0), np.repeat(ol.C, k.size, 0),
                    np.repeat(ol.D, k.size, 0), ol.states, ol.inputs, ol.outputs)
-    poles = np.linalg.eigvals(scaled_closed_loop(rep, k))
+    poles = threads.map_rows(np.linalg.eigvals, scaled_closed_loop(rep, k)).astype(complex)
     mk = m1.select(np.zeros(k.size, int))
     hidden = hidden_mask(mk, poles)
     olp = np.linalg.eigvals(ol.A[0])

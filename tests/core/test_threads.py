@@ -184,3 +184,20 @@ def test_no_numba_threading_layer_is_loaded():
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split("\n")[-2] == "no threading layer"
+
+
+@pytest.mark.parametrize("cpus", [1, 2, 3])
+def test_map_rows_of_a_batched_linalg_call_is_the_whole_call(monkeypatch, cpus):
+    """Rows split over the threads give the batched call's result, bit for bit, real and complex
+    parts joined as complex (eigvals returns real for a part whose eigenvalues are all real)."""
+    monkeypatch.setattr(threads, "n_cpus", lambda: cpus)
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(300, 6, 6))
+    A[:150] = A[:150] + np.swapaxes(A[:150], 1, 2)  # symmetric: real eigenvalues in the first part
+    whole = np.linalg.eigvals(A)
+    split = threads.map_rows(np.linalg.eigvals, A, min_part=64)
+    assert split.dtype == complex and split.shape == whole.shape
+    np.testing.assert_array_equal(split, whole.astype(complex))
+    b = rng.normal(size=(300, 6))
+    np.testing.assert_array_equal(threads.map_rows(np.linalg.solve, A, b[:, :, None]),
+                                  np.linalg.solve(A, b[:, :, None]))
