@@ -371,10 +371,13 @@ def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = No
     ``mode_dispersions`` (default True) adds the worst case over ``analysis.mode_dispersions``
     (:func:`with_mode_worst_case`; about one nominal analysis per box sample and mode).  With
     ``controller.sample_s`` the sampled-data analysis runs too (``result.discrete``, the ``d_``
-    columns).
+    columns), at the same time as the continuous one (``threads.concurrently``), which then also
+    computes the loop zeros (``zeros=True``) instead of leaving them to their first access.
     """
     model = loop_model_from_design(design_result, time_shift_s=time_shift_s, scale=scale)
     project = design_result.project
+
+    spec = project.digital_controller
 
     def continuous():
         result = analyze_model(model, project.requirements, zeros=zeros, limit_cycle_instants=limit_cycle_instants,
@@ -382,9 +385,10 @@ def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = No
         if mode_dispersions:
             result = with_mode_worst_case(result, project, frequency_range=project.analysis.frequency_range,
                                           grid_options=grid_options)
+        if spec is not None and zeros:
+            result.zeros  # noqa: B018 - computed here, while the longer sampled analysis runs
         return result
 
-    spec = project.digital_controller
     if spec is None:
         return continuous()
 
@@ -398,4 +402,8 @@ def analyze(design_result, *, time_shift_s: float = 0.0, scale: dict | None = No
     check_rate_against_crossover(spec, model, result)
     if isinstance(discrete, Exception):
         raise discrete
-    return replace(result, discrete=discrete)
+    out = replace(result, discrete=discrete)
+    for key in ("_loop", "_zeros_pair"):  # what was computed on first access stays computed
+        if key in result.__dict__:
+            object.__setattr__(out, key, result.__dict__[key])
+    return out

@@ -61,6 +61,9 @@ def test_a_sampled_design_analyses_both_ways_at_once_with_the_lone_results(cases
     model = loop_model_from_design(sampled)
     lone = analyze_model(model, project.requirements, frequency_range=project.analysis.frequency_range)
     _same(both, lone)
+    assert "_zeros_pair" in both.__dict__  # computed while the sampled analysis ran, kept by replace()
+    np.testing.assert_array_equal(both.zeros, lone.zeros)
+    np.testing.assert_array_equal(both.zeros_valid, lone.zeros_valid)
     d = analyze_discrete(model, project.digital_controller, project.requirements, continuous=lone)
     for f in ("stable", "gm_low_db", "gm_high_db", "pm_deg", "delay_margin_s"):
         np.testing.assert_array_equal(getattr(both.discrete, f), getattr(d, f), err_msg=f)
