@@ -260,11 +260,12 @@ def _crossings(loop: DiscreteLoop, g: DiscreteGrid, iters: int = 40, jit: bool =
     return Crossings(phase_tab, gain_tab)
 
 
-def _poles(loop: DiscreteLoop):
+def _poles(loop: DiscreteLoop, split: bool = True):
     """Closed-loop poles z (n, N) of u = −y (batched ``numpy.linalg.eigvals``, the instants split
-    over the threads) and the hidden mask (the integrator-off placeholder z = e^{−T·INTEGRATOR_OFF_POLE})."""
-    ss = loop.statespace()
-    poles = threads.map_rows(np.linalg.eigvals, closed_loop_matrix(ss.as_stacked())).astype(complex)
+    over the threads unless ``split`` is False: a task of the pool must not wait for others) and the
+    hidden mask (the integrator-off placeholder z = e^{−T·INTEGRATOR_OFF_POLE})."""
+    A = closed_loop_matrix(loop.statespace().as_stacked())
+    poles = (threads.map_rows(np.linalg.eigvals, A) if split else np.linalg.eigvals(A)).astype(complex)
     hidden = np.zeros(poles.shape, bool)
     off = np.flatnonzero(~loop.model.integrator_on)
     if off.size:
@@ -574,14 +575,19 @@ def analyze_discrete(model: LoopModel, spec: DigitalControllerSpec, requirements
         check_rate_against_crossover(spec, model, continuous)
     loop = discrete_loop(model, spec)
     n = model.n
-    g = discrete_grid(loop, **(grid_options or {}))
-    cr = _crossings(loop, g)
+    # the poles (LAPACK, GIL released) in a worker of the pool while this thread builds the grid
+    # and the crossings, as the continuous analysis does
+    poles_job = threads.pool().submit(_poles, loop, False)
+    try:
+        g = discrete_grid(loop, **(grid_options or {}))
+        cr = _crossings(loop, g)
+    finally:
+        poles, hidden = poles_job.result()
     k_low, k_high, w_low, w_high = stability_interval(cr.phase, n)
     with np.errstate(divide="ignore"):
         gm_low = -20.0 * np.log10(k_low)
         gm_high = 20.0 * np.log10(k_high)
     pm, w_pm, dm, w_dm = phase_margins(cr.gain, n)
-    poles, hidden = _poles(loop)
     mag = np.where(hidden, 0.0, np.abs(poles))
     max_abs = mag.max(axis=1)
     stable = max_abs < 1.0
