@@ -78,7 +78,8 @@ def _cache_counts(dispatchers) -> dict:
 
 
 def warm_up() -> WarmUpReport:
-    """Run the stability analysis on four instants (continuous, and sampled at 20 ms), and a 0.2 s
+    """Run the stability analysis on four instants (continuous, and sampled at 20 ms twice: the
+    second finds the plant's points kept by the first), and a 0.2 s
     simulation of the sample project (the same kernel signatures as every real call).  The time
     includes importing numba and the kernel modules."""
     t0 = time.perf_counter()
@@ -96,7 +97,9 @@ def warm_up() -> WarmUpReport:
     design_result = design(load_project(sample_path("vls_pitch")))
     model = loop_model_from_design(design_result).select(slice(0, 4))
     analyze_model(model)
-    analyze_discrete(model, parse_digital_controller({"sample_s": 0.02}))
+    spec = parse_digital_controller({"sample_s": 0.02})
+    analyze_discrete(model, spec).loop.plant_store().merge()
+    analyze_discrete(model, spec)  # again: the plant's points are found in its store this time
     scenario = parse_scenarios(design_result.project)[0]
     simulate_batch(design_result, replace(scenario, t1=scenario.t0 + 0.2))
     seconds = time.perf_counter() - t0

@@ -152,24 +152,33 @@ def discrete_grid(loop: DiscreteLoop, per_decade: int = 20, passes: int = 12, ma
     L = loop.L(idx, w)
     lim_ph, lim_ln = max_dphase_deg, max_ddb * np.log(10.0) / 20.0
 
-    def too_fast(k):
-        """The intervals k … k + 1 (of one row) where L moves more than the limits."""
+    def too_fast(wl, wr, Ll, Lr):
+        """The intervals (of one row each) where L moves more than the limits."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = L[k + 1] / L[k]
-            loud = np.log(np.maximum(np.abs(L[k]), np.abs(L[k + 1]))) > QUIET_LN
+            ratio = Lr / Ll
+            loud = np.log(np.maximum(np.abs(Ll), np.abs(Lr))) > QUIET_LN
             fast = (np.abs(np.angle(ratio, deg=True)) > lim_ph) | (np.abs(np.log(np.abs(ratio))) > lim_ln)
-        return (idx[k + 1] == idx[k]) & loud & fast & (w[k + 1] > w[k] * (1.0 + 1e-9))
+        return loud & fast & (wr > wl * (1.0 + 1e-9))
 
-    j = np.flatnonzero(too_fast(np.arange(idx.size - 1)))
-    for _ in range(passes):  # only the two halves of each bisected interval are checked again
-        if j.size == 0:
+    j = np.flatnonzero((idx[1:] == idx[:-1]) & too_fast(w[:-1], w[1:], L[:-1], L[1:]))
+    ii, wl, wr, Ll, Lr = idx[j], w[j], w[j + 1], L[j], L[j + 1]
+    new = []
+    for _ in range(passes):  # the intervals to split, by their ends; only their halves are checked again
+        if ii.size == 0:
             break
-        wm = np.sqrt(w[j] * w[j + 1])
-        Lm = loop.L(idx[j], wm)
-        idx, w, L = np.insert(idx, j + 1, idx[j]), np.insert(w, j + 1, wm), np.insert(L, j + 1, Lm)
-        mid = j + 1 + np.arange(j.size)
-        halves = np.column_stack([mid - 1, mid]).ravel()
-        j = halves[too_fast(halves)]
+        wm = np.sqrt(wl * wr)
+        Lm = loop.L(ii, wm)
+        new.append((ii, wm, Lm))
+        ii, wl, wr, Ll, Lr = (np.concatenate(x) for x in ((ii, ii), (wl, wm), (wm, wr), (Ll, Lm), (Lm, Lr)))
+        f = too_fast(wl, wr, Ll, Lr)
+        ii, wl, wr, Ll, Lr = ii[f], wl[f], wr[f], Ll[f], Lr[f]
+    if new:  # every midpoint into place at once (each lies strictly between two points of its row)
+        ni, nw, nL = (np.concatenate(x) for x in zip(*new))
+        o = np.lexsort((nw, ni))
+        ni, nw, nL = ni[o], nw[o], nL[o]
+        at = np.empty(ni.size, np.int64)
+        discrete_kernels.sorted_positions(idx, w, ni, nw, at)
+        idx, w, L = np.insert(idx, at, ni), np.insert(w, at, nw), np.insert(L, at, nL)
     start = np.flatnonzero(np.concatenate([[True], idx[1:] != idx[:-1]]))
     with np.errstate(divide="ignore"):
         lnmag = np.log(np.abs(L))

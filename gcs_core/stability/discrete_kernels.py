@@ -35,7 +35,7 @@ from numba import njit
 
 from .loop_kernels import JIT_OPTIONS, illinois_point, illinois_update
 
-__all__ = ["plant_points", "loop_from_plant", "refine_crossings", "store_lookup"]
+__all__ = ["plant_points", "loop_from_plant", "refine_crossings", "store_lookup", "sorted_positions"]
 
 
 @njit(inline="always", **JIT_OPTIONS)
@@ -181,12 +181,22 @@ def store_lookup(key, s_idx, s_omega, s_G, q_key, q_idx, q_omega, G, hit):
     """The points of ``plant_store.PlantPointStore``: for each query m (sort key ``q_key[m]``,
     instant ``q_idx[m]``, ``q_omega[m]``), the held point with the same instant and the same ω
     (exactly), found by binary search on the sorted ``key`` (the first key ≥ q_key[m] and the
-    one after it: two points can share a key); ``G[m, :]`` ← its values and ``hit[m]`` ← True,
+    one after it: two points can share a key), galloping on from the last position while the
+    queries come sorted (a grid's points); ``G[m, :]`` ← its values and ``hit[m]`` ← True,
     else ``hit[m]`` ← False."""
     n = key.size
+    lo = 0
     for m in range(q_key.size):
-        lo, hi = 0, n
         q = q_key[m]
+        if m == 0 or q < q_key[m - 1]:  # a fresh binary search over the whole store
+            lo, hi = 0, n
+        else:  # sorted queries (a grid): gallop on from the last position
+            step, hi = 1, lo
+            while hi < n and key[hi] < q:
+                lo = hi + 1
+                hi = lo + step
+                step *= 2
+            hi = min(hi, n)
         while lo < hi:
             mid = (lo + hi) // 2
             if key[mid] < q:
@@ -200,3 +210,27 @@ def store_lookup(key, s_idx, s_omega, s_G, q_key, q_idx, q_omega, G, hit):
                     G[m, o] = s_G[p, o]
                 hit[m] = True
                 break
+
+
+@njit(**JIT_OPTIONS)
+def sorted_positions(idx, omega, q_idx, q_omega, out):
+    """``out[m]`` = where the point (``q_idx[m]``, ``q_omega[m]``) goes in the points (``idx``,
+    ``omega``) sorted by (instant, ω): the number of points before it in that order (exact
+    comparisons; the queries sorted the same way, so the search gallops on from the last one)."""
+    n = idx.size
+    lo = 0
+    for m in range(q_idx.size):
+        qi, qw = q_idx[m], q_omega[m]
+        step, hi = 1, lo
+        while hi < n and (idx[hi] < qi or (idx[hi] == qi and omega[hi] < qw)):
+            lo = hi + 1
+            hi = lo + step
+            step *= 2
+        hi = min(hi, n)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if idx[mid] < qi or (idx[mid] == qi and omega[mid] < qw):
+                lo = mid + 1
+            else:
+                hi = mid
+        out[m] = lo

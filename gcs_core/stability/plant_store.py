@@ -90,8 +90,9 @@ class PlantPointStore:
             from . import discrete_kernels  # numba: imported where the analysis runs
 
             G = np.empty((idx.size, snap.G.shape[1]), complex)
-            discrete_kernels.store_lookup(snap.key, snap.idx, snap.omega, snap.G, _keys(idx, omega),
-                                          np.ascontiguousarray(idx), np.ascontiguousarray(omega), G, hit)
+            q_idx, q_omega = (np.require(a, requirements=("C", "W")) for a in (idx, omega))  # one kernel signature
+            discrete_kernels.store_lookup(snap.key, snap.idx, snap.omega, snap.G, _keys(idx, omega), q_idx, q_omega,
+                                          G, hit)
         miss = np.flatnonzero(~hit)
         if miss.size:
             new = np.asarray(compute(idx[miss], omega[miss]))

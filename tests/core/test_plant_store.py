@@ -113,3 +113,29 @@ def test_an_empty_query_has_the_plant_shape():
     store = plant_store.PlantPointStore()
     G = store.response(np.zeros(0, np.int64), np.zeros(0), lambda i, w: np.zeros((0, 2), complex))
     assert G.shape == (0, 2) and G.dtype == complex
+
+
+def test_sorted_and_shuffled_queries_find_the_same_points():
+    """The lookup gallops on while the queries come sorted (a grid) and searches afresh otherwise."""
+    store = plant_store.PlantPointStore()
+    rng = np.random.default_rng(11)
+    idx = np.repeat(np.arange(40), 50)
+    w = np.sort(rng.uniform(0.01, 300.0, (40, 50)), axis=1).ravel()
+
+    def compute(i, x):
+        return np.column_stack([x + 1j * i, 2.0 * x + 0j])
+
+    store.response(idx, w, compute)
+    store.merge()
+    q = rng.random(idx.size) < 0.6  # a sorted subset, with points that are not held in between
+    q_idx = np.concatenate([idx[q], [3, 3, 39]])
+    q_w = np.concatenate([w[q], [1e-3, 1e3, 500.0]])
+    o = np.lexsort((q_w, q_idx))
+    q_idx, q_w = q_idx[o], q_w[o]
+    got = store.response(q_idx, q_w, compute)
+    np.testing.assert_array_equal(got, compute(q_idx, q_w))
+    perm = rng.permutation(q_idx.size)
+    calls = []
+    shuffled = store.response(q_idx[perm], q_w[perm], lambda i, x: calls.append(i.size) or compute(i, x))
+    np.testing.assert_array_equal(shuffled, got[perm])
+    assert calls == [3]  # the three new points wait unmerged (a small call), so they are computed again
