@@ -15,9 +15,9 @@ The stores are keyed by the bytes of the plant's Hessenberg data, the sample tim
 (:func:`store_for`); the last :data:`STORES` plants are kept, each up to :data:`MAX_POINTS`
 points (beyond, it starts again from the points of the call), about 5 MB for the sample's plant.
 Safe to share between threads (the app's sessions): a lookup reads an immutable snapshot, a
-merge replaces it under a lock.  The points an analysis computes are merged at the next
-analysis' first lookup (:data:`MERGE_QUERY`), so the O(size) merge happens once per analysis, not
-once per call.
+merge replaces it under a lock.  The points an analysis computes wait and are merged at a later
+analysis' first lookup once they are a sixteenth of the store (:data:`MERGE_FRACTION`): the O(size)
+merge happens every few analyses, not once per call.
 """
 
 from __future__ import annotations
@@ -36,9 +36,11 @@ STORES = 4
 #: Points kept per plant.
 MAX_POINTS = 400_000
 #: The computed points wait in a list and are merged into the sorted points once per analysis: at
-#: the first lookup of at least MERGE_QUERY points (an analysis' first grid call), or when
-#: MERGE_PENDING points are waiting.
+#: the first lookup of at least MERGE_QUERY points (an analysis' first grid call) once the
+#: waiting points are 1/MERGE_FRACTION of the store (a few hundred new points after a Q/R change
+#: cost less to compute again than the O(size) merge), or when MERGE_PENDING points are waiting.
 MERGE_QUERY = 4096
+MERGE_FRACTION = 16
 MERGE_PENDING = 100_000
 #: Sort key of a point: instant·ROW + ln ω (ln ω of a positive double is within ±745).
 ROW = 2048.0
@@ -70,7 +72,7 @@ class PlantPointStore:
 
     @property
     def size(self) -> int:
-        """Points held (merged or waiting)."""
+        """Points held (merged or waiting; a waiting point computed again counts twice)."""
         return int(self._points.key.size) + self._n_pending
 
     def response(self, idx: np.ndarray, omega: np.ndarray, compute) -> np.ndarray:
@@ -81,7 +83,8 @@ class PlantPointStore:
         omega = np.asarray(omega, float)
         if idx.size == 0 or not np.all((omega > 0.0) & np.isfinite(omega)):  # no key: computed, not kept
             return np.asarray(compute(idx, omega))
-        if self._pending and (idx.size >= MERGE_QUERY or self._n_pending >= MERGE_PENDING):
+        if self._pending and ((idx.size >= MERGE_QUERY and self._n_pending * MERGE_FRACTION >= self._points.key.size)
+                              or self._n_pending >= MERGE_PENDING):
             self.merge()
         snap = self._points
         hit = np.zeros(idx.size, bool)
@@ -117,6 +120,11 @@ class PlantPointStore:
             key = _keys(idx, omega)
             o = np.argsort(key, kind="stable")
             key, idx, omega, G = key[o], idx[o], omega[o], G[o]
+            # a point computed again while it waited is there twice: keep one
+            dup = np.zeros(key.size, bool)
+            dup[1:] = (idx[1:] == idx[:-1]) & (omega[1:] == omega[:-1])
+            if dup.any():
+                key, idx, omega, G = key[~dup], idx[~dup], omega[~dup], G[~dup]
             old = self._points
             if old.key.size + key.size > MAX_POINTS or old.G.shape[1] != G.shape[1]:
                 old = _Points(old.key[:0], old.idx[:0], old.omega[:0], np.zeros((0, G.shape[1]), complex))

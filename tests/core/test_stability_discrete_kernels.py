@@ -54,7 +54,8 @@ def test_the_refined_crossings_equal_the_numpy_illinois(sample_loop, cfg):
         a, b = getattr(fast, kind), getattr(slow, kind)
         assert a.omega.size == b.omega.size > 0
         np.testing.assert_array_equal(a.instant, b.instant)
-        np.testing.assert_allclose(a.omega, b.omega, rtol=1e-7)  # roots where f is flat: ω moves with the 1e-12 noise of f
+        # a root where f is flat moves with the 1e-12 noise of f: ω agrees to 1e-7 there
+        np.testing.assert_allclose(a.omega, b.omega, rtol=1e-7)
         np.testing.assert_allclose(a.gain_db, b.gain_db, atol=1e-7)
         np.testing.assert_allclose(a.phase_deg, b.phase_deg, atol=1e-7)
 
