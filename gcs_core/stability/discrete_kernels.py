@@ -14,12 +14,13 @@ hold each column's non-zeros (the only candidates in a Hessenberg matrix).  Chec
 augmented state-space response to 1e-12 in ``tests/core/test_stability_discrete.py``.
 
 The loop (:func:`loop_from_plant`, from the plant's values) is L = k_θ·G_θ + k_ω·G_ω with the
-controller in closed form, k_θ = (KP + KI·T·(c·z + 1 − c)/(z − 1))·S(z), k_ω = KD·S(z), S the product of the discrete
-sections (b₀ + b₁z⁻¹ + b₂z⁻²)/(1 + a₁z⁻¹ + a₂z⁻²): the formulas of
-``DiscreteLoop.controller_response`` (numpy), point by point; ``tests/core/test_stability_discrete_kernels.py``
-checks the two against each other to 1e-12.  :func:`refine_crossings` is the Illinois iteration of
-``margins._illinois`` bracket by bracket on that L (the numpy path of ``discrete._crossings`` is
-its twin).
+controller in closed form: k_θ = (KP + KI·T·(c·z + 1 − c)/(z − 1))·S(z), k_ω = KD·S(z), S the
+product of the discrete sections (b₀ + b₁z⁻¹ + b₂z⁻²)/(1 + a₁z⁻¹ + a₂z⁻²), the formulas of
+``DiscreteLoop.controller_response`` (numpy), point by point.
+``tests/core/test_stability_discrete_kernels.py`` checks the two against each other to 1e-11.
+:func:`refine_crossings` is the Illinois iteration of ``margins._illinois`` bracket by bracket on
+that L (the numpy path of ``discrete._crossings`` is its twin).  :func:`store_lookup` and
+:func:`sorted_positions` are the searches of ``plant_store`` and of the grid's bisection.
 
 The loop kernels take the loop's data as one tuple ``args`` (:meth:`DiscreteLoop.kernel_args`):
 ``(H, g_new, g_old, c, D, beta, alpha, KP, KI, KD, feedthrough, sample_s, d, fpos)``.
