@@ -11,7 +11,7 @@ plant response at z is::
 (``gcs_core.digital.plant.ZOHDelayParts.response`` without the n_x³ solve): one Hessenberg
 solve per point, O(n_x²), Gaussian elimination with partial pivoting between the two rows that
 hold each column's non-zeros (the only candidates in a Hessenberg matrix).  Checked against the
-augmented state-space response to 1e-12 in ``tests/core/test_stability_discrete.py``.
+augmented state-space response to 1e-9 in ``tests/core/test_stability_discrete.py``.
 
 The loop (:func:`loop_from_plant`, from the plant's values) is L = k_θ·G_θ + k_ω·G_ω with the
 controller in closed form: k_θ = (KP + KI·T·(c·z + 1 − c)/(z − 1))·S(z), k_ω = KD·S(z), S the
