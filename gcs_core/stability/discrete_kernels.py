@@ -177,61 +177,61 @@ def refine_crossings(args, idx, a, b, fa, fb, is_phase, ph_l, L_l, target, iters
         L_out[r] = _loop_at(args, i, w_out[r], M, r_)
 
 
-@njit(**JIT_OPTIONS)
-def store_lookup(key, s_idx, s_omega, s_G, q_key, q_idx, q_omega, G, hit):
-    """The points of ``plant_store.PlantPointStore``: for each query m (sort key ``q_key[m]``,
-    instant ``q_idx[m]``, ``q_omega[m]``), the held point with the same instant and the same ω
-    (exactly), found by binary search on the sorted ``key`` (the first key ≥ q_key[m] and the
-    one after it: two points can share a key), galloping on from the last position while the
-    queries come sorted (a grid's points); ``G[m, :]`` ← its values and ``hit[m]`` ← True,
-    else ``hit[m]`` ← False."""
-    n = key.size
-    lo = 0
-    for m in range(q_key.size):
-        q = q_key[m]
-        if m == 0 or q < q_key[m - 1]:  # a fresh binary search over the whole store
-            lo, hi = 0, n
-        else:  # sorted queries (a grid): gallop on from the last position
-            step, hi = 1, lo
-            while hi < n and key[hi] < q:
-                lo = hi + 1
-                hi = lo + step
-                step *= 2
-            hi = min(hi, n)
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if key[mid] < q:
-                lo = mid + 1
-            else:
-                hi = mid
-        hit[m] = False
-        for p in range(lo, min(lo + 2, n)):
-            if s_idx[p] == q_idx[m] and s_omega[p] == q_omega[m]:
-                for o in range(s_G.shape[1]):
-                    G[m, o] = s_G[p, o]
-                hit[m] = True
-                break
+@njit(inline="always", **JIT_OPTIONS)
+def _before(idx, omega, p, qi, qw):
+    """Point p of (``idx``, ``omega``) comes before (qi, qw) in the order (instant, ω)."""
+    return idx[p] < qi or (idx[p] == qi and omega[p] < qw)
+
+
+@njit(inline="always", **JIT_OPTIONS)
+def _lower_bound(idx, omega, qi, qw, lo, fresh):
+    """The first point of (``idx``, ``omega``), sorted by (instant, ω), that does not come before
+    (qi, qw): a binary search over all of them when ``fresh``, else galloping on from ``lo``
+    (a query after the last one: every point before ``lo`` comes before it too)."""
+    n = idx.size
+    if fresh:
+        lo, hi = 0, n
+    else:
+        step, hi = 1, lo
+        while hi < n and _before(idx, omega, hi, qi, qw):
+            lo = hi + 1
+            hi = lo + step
+            step *= 2
+        hi = min(hi, n)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if _before(idx, omega, mid, qi, qw):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 @njit(**JIT_OPTIONS)
 def sorted_positions(idx, omega, q_idx, q_omega, out):
     """``out[m]`` = where the point (``q_idx[m]``, ``q_omega[m]``) goes in the points (``idx``,
     ``omega``) sorted by (instant, ω): the number of points before it in that order (exact
-    comparisons; the queries sorted the same way, so the search gallops on from the last one)."""
-    n = idx.size
+    comparisons).  While the queries come sorted the same way (a grid's points) the search
+    gallops on from the last one; a query before the last one starts afresh."""
     lo = 0
     for m in range(q_idx.size):
-        qi, qw = q_idx[m], q_omega[m]
-        step, hi = 1, lo
-        while hi < n and (idx[hi] < qi or (idx[hi] == qi and omega[hi] < qw)):
-            lo = hi + 1
-            hi = lo + step
-            step *= 2
-        hi = min(hi, n)
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if idx[mid] < qi or (idx[mid] == qi and omega[mid] < qw):
-                lo = mid + 1
-            else:
-                hi = mid
+        fresh = m == 0 or _before(q_idx, q_omega, m, q_idx[m - 1], q_omega[m - 1])
+        lo = _lower_bound(idx, omega, q_idx[m], q_omega[m], lo, fresh)
         out[m] = lo
+
+
+@njit(**JIT_OPTIONS)
+def store_lookup(s_idx, s_omega, s_G, q_idx, q_omega, G, hit):
+    """The points of ``plant_store.PlantPointStore`` (``s_idx``, ``s_omega`` sorted by (instant,
+    ω), values ``s_G``): for each query m, ``G[m, :]`` ← the values of the held point with the
+    same instant and the same ω (exactly) and ``hit[m]`` ← True, else ``hit[m]`` ← False.  The
+    search is :func:`sorted_positions`'."""
+    lo = 0
+    n = s_idx.size
+    for m in range(q_idx.size):
+        fresh = m == 0 or _before(q_idx, q_omega, m, q_idx[m - 1], q_omega[m - 1])
+        lo = _lower_bound(s_idx, s_omega, q_idx[m], q_omega[m], lo, fresh)
+        hit[m] = lo < n and s_idx[lo] == q_idx[m] and s_omega[lo] == q_omega[m]
+        if hit[m]:
+            for o in range(s_G.shape[1]):
+                G[m, o] = s_G[lo, o]

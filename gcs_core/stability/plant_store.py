@@ -9,8 +9,8 @@ filter sections, and the bisection halves the same intervals where the bending m
 each plant keeps a :class:`PlantPointStore` of the points it was evaluated at, and a later
 analysis computes only the points it does not hold.
 
-A point is (instant, ω) and matches only exactly (same instant, same float ω), so a result is the
-same whether its points came from the store or were computed (``tests/core/test_plant_store.py``).
+A point is (instant, ω) and matches only exactly (same instant, same float ω; the points are kept
+sorted by (instant, ω) and found by ``discrete_kernels.store_lookup``), so a result is the same whether its points came from the store or were computed (``tests/core/test_plant_store.py``).
 The stores are keyed by the bytes of the plant's Hessenberg data, the sample time and the delay
 (:func:`store_for`); the last :data:`STORES` plants are kept, each up to :data:`MAX_POINTS`
 points (beyond, it starts again from the points of the call), about 5 MB for the sample's plant.
@@ -35,30 +35,25 @@ __all__ = ["PlantPointStore", "store_for", "clear", "STORES", "MAX_POINTS"]
 STORES = 4
 #: Points kept per plant.
 MAX_POINTS = 400_000
-#: The computed points wait in a list and are merged into the sorted points once per analysis: at
+#: The computed points wait in a list and are merged into the sorted points: at
 #: the first lookup of at least MERGE_QUERY points (an analysis' first grid call) once the
 #: waiting points are 1/MERGE_FRACTION of the store (a few hundred new points after a Q/R change
 #: cost less to compute again than the O(size) merge), or when MERGE_PENDING points are waiting.
 MERGE_QUERY = 4096
 MERGE_FRACTION = 16
 MERGE_PENDING = 100_000
-#: Sort key of a point: instant·ROW + ln ω (ln ω of a positive double is within ±745).
-ROW = 2048.0
 
 
 @dataclass(frozen=True)
 class _Points:
-    key: np.ndarray
+    """The merged points, sorted by (instant, ω), read-only."""
+
     idx: np.ndarray
     omega: np.ndarray
     G: np.ndarray
 
 
-_EMPTY = _Points(np.zeros(0), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 2), complex))
-
-
-def _keys(idx, omega):
-    return idx * ROW + np.log(omega)
+_EMPTY = _Points(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 2), complex))
 
 
 class PlantPointStore:
@@ -73,7 +68,7 @@ class PlantPointStore:
     @property
     def size(self) -> int:
         """Points held (merged or waiting; a waiting point computed again counts twice)."""
-        return int(self._points.key.size) + self._n_pending
+        return int(self._points.idx.size) + self._n_pending
 
     def response(self, idx: np.ndarray, omega: np.ndarray, compute) -> np.ndarray:
         """G at the points (``idx[m]``, ``omega[m]`` [rad/s]): those held, and
@@ -81,21 +76,20 @@ class PlantPointStore:
         at ω ≤ 0 or not finite is computed whole and not kept)."""
         idx = np.asarray(idx, np.int64)
         omega = np.asarray(omega, float)
-        if idx.size == 0 or not np.all((omega > 0.0) & np.isfinite(omega)):  # no key: computed, not kept
+        if idx.size == 0 or not np.all((omega > 0.0) & np.isfinite(omega)):  # not a frequency point: computed, not kept
             return np.asarray(compute(idx, omega))
-        if self._pending and ((idx.size >= MERGE_QUERY and self._n_pending * MERGE_FRACTION >= self._points.key.size)
+        if self._pending and ((idx.size >= MERGE_QUERY and self._n_pending * MERGE_FRACTION >= self._points.idx.size)
                               or self._n_pending >= MERGE_PENDING):
             self.merge()
         snap = self._points
         hit = np.zeros(idx.size, bool)
         G = None
-        if snap.key.size:
+        if snap.idx.size:
             from . import discrete_kernels  # numba: imported where the analysis runs
 
             G = np.empty((idx.size, snap.G.shape[1]), complex)
             q_idx, q_omega = (np.require(a, requirements=("C", "W")) for a in (idx, omega))  # one kernel signature
-            discrete_kernels.store_lookup(snap.key, snap.idx, snap.omega, snap.G, _keys(idx, omega), q_idx, q_omega,
-                                          G, hit)
+            discrete_kernels.store_lookup(snap.idx, snap.omega, snap.G, q_idx, q_omega, G, hit)
         miss = np.flatnonzero(~hit)
         if miss.size:
             new = np.asarray(compute(idx[miss], omega[miss]))
@@ -115,23 +109,24 @@ class PlantPointStore:
         with self._lock:
             if not self._pending:
                 return
+            from . import discrete_kernels
+
             idx, omega, G = (np.concatenate(x) for x in zip(*self._pending))
             self._pending, self._n_pending = [], 0
-            key = _keys(idx, omega)
-            o = np.argsort(key, kind="stable")
-            key, idx, omega, G = key[o], idx[o], omega[o], G[o]
-            # a point computed again while it waited is there twice: keep one
-            dup = np.zeros(key.size, bool)
-            dup[1:] = (idx[1:] == idx[:-1]) & (omega[1:] == omega[:-1])
-            if dup.any():
-                key, idx, omega, G = key[~dup], idx[~dup], omega[~dup], G[~dup]
+            o = np.lexsort((omega, idx))
+            idx, omega, G = idx[o], omega[o], G[o]
+            # a point computed again while it waited is there twice, side by side: keep one
+            keep = np.ones(idx.size, bool)
+            keep[1:] = (idx[1:] != idx[:-1]) | (omega[1:] != omega[:-1])
+            idx, omega, G = idx[keep], omega[keep], G[keep]
             old = self._points
-            if old.key.size + key.size > MAX_POINTS or old.G.shape[1] != G.shape[1]:
-                old = _Points(old.key[:0], old.idx[:0], old.omega[:0], np.zeros((0, G.shape[1]), complex))
-            at = np.searchsorted(old.key, key)
-            pts = _Points(np.insert(old.key, at, key), np.insert(old.idx, at, idx), np.insert(old.omega, at, omega),
+            if old.idx.size + idx.size > MAX_POINTS or old.G.shape[1] != G.shape[1]:
+                old = _Points(old.idx[:0], old.omega[:0], np.zeros((0, G.shape[1]), complex))
+            at = np.empty(idx.size, np.int64)
+            discrete_kernels.sorted_positions(old.idx, old.omega, idx, omega, at)
+            pts = _Points(np.insert(old.idx, at, idx), np.insert(old.omega, at, omega),
                           np.insert(old.G, at, G, axis=0))
-            for a in (pts.key, pts.idx, pts.omega, pts.G):
+            for a in (pts.idx, pts.omega, pts.G):
                 a.flags.writeable = False
             self._points = pts
 

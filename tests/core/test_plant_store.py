@@ -66,7 +66,7 @@ def test_points_match_only_exactly():
         calls.append(idx.size)
         return np.column_stack([idx + 1j * w, -w + 0j])
 
-    w = np.array([1.0, np.nextafter(1.0, 2.0), 2.0, 3.0])  # two points one ulp apart: one sort key
+    w = np.array([1.0, np.nextafter(1.0, 2.0), 2.0, 3.0])  # two points one ulp apart, both kept
     idx = np.array([0, 0, 0, 5])
     G = store.response(idx, w, compute)
     np.testing.assert_array_equal(G, compute(idx, w))
