@@ -20,6 +20,12 @@ sampled-data analysis of one design) run at the same time through :func:`concurr
 threads of their own: an analysis holds the GIL between its kernels (numpy, Python), so one keeps
 two CPUs about 70 % busy, and two at once fill the gaps.
 
+**BLAS threads.**  numpy's and scipy's OpenBLAS keep threads of their own, which spin for a while
+after each call; on two CPUs they take one from the pool's kernels (an analysis run right after the
+Riccati solves of a design took 20 ms more of its 65 ms on the sample).  The core's parallelism is
+over instants, in this pool, so when the pool starts it limits every BLAS library loaded to
+``GCS_BLAS_THREADS`` threads (default 1; ``threadpoolctl``), see :func:`limit_blas`.
+
 ``SPLIT = False`` keeps every kernel call in the calling thread (the tests and the benchmarks
 compare both); the CPUs counted are those this process may run on (``os.sched_getaffinity``).
 """
@@ -32,13 +38,16 @@ from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
 
-__all__ = ["SPLIT", "MIN_PART", "n_cpus", "pool", "split", "map_rows", "concurrently"]
+__all__ = ["SPLIT", "MIN_PART", "BLAS_THREADS_ENV", "n_cpus", "pool", "limit_blas", "split", "map_rows",
+           "concurrently"]
 
 #: split kernel calls over the threads (False: every call in the calling thread)
 SPLIT = True
 #: default smallest part [items]: handing a part to a worker costs about 20–50 µs
 MIN_PART = 32
 _POOL: list[ThreadPoolExecutor] = []
+#: the environment variable of the BLAS thread limit (a whole number ≥ 1, or "keep": no limit)
+BLAS_THREADS_ENV = "GCS_BLAS_THREADS"
 
 
 def n_cpus() -> int:
@@ -53,8 +62,29 @@ def pool() -> ThreadPoolExecutor:
     """The worker threads (one per CPU, at least two; created on first use).  Their tasks never
     wait for other tasks of the pool, so concurrent callers cannot deadlock it."""
     if not _POOL:
+        limit_blas()
         _POOL.append(ThreadPoolExecutor(max_workers=max(2, n_cpus()), thread_name_prefix="gcs-kernels"))
     return _POOL[0]
+
+
+def limit_blas() -> int | None:
+    """Limit the BLAS libraries loaded in this process (numpy's and scipy's OpenBLAS, MKL, …) to
+    ``GCS_BLAS_THREADS`` threads, default 1 (module doc); returns the limit, None for "keep".
+    A bad value is a ``ValueError`` naming the variable."""
+    raw = os.environ.get(BLAS_THREADS_ENV, "1").strip()
+    if raw.lower() == "keep":
+        return None
+    try:
+        limit = int(raw)
+    except ValueError:
+        limit = 0
+    if limit < 1:
+        raise ValueError(f"environment variable {BLAS_THREADS_ENV}={raw!r}: expected a whole number ≥ 1 "
+                         "(BLAS threads) or 'keep'")
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=limit, user_api="blas")
+    return limit
 
 
 def split(n: int, call, min_part: int | None = None) -> list:

@@ -10,7 +10,7 @@ each plant keeps a :class:`PlantPointStore` of the points it was evaluated at, a
 analysis computes only the points it does not hold.
 
 A point is (instant, ω) and matches only exactly (same instant, same float ω; the points are kept
-sorted by (instant, ω) and found by ``discrete_kernels.store_lookup``), so a result is the same whether its points came from the store or were computed (``tests/core/test_plant_store.py``).
+sorted by (instant, ω) and found by ``discrete_kernels.store_lookup``, split over the threads), so a result is the same whether its points came from the store or were computed (``tests/core/test_plant_store.py``).
 The stores are keyed by the bytes of the plant's Hessenberg data, the sample time and the delay
 (:func:`store_for`); the last :data:`STORES` plants are kept, each up to :data:`MAX_POINTS`
 points (beyond, it starts again from the points of the call), about 5 MB for the sample's plant.
@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import threads
+
 __all__ = ["PlantPointStore", "store_for", "clear", "STORES", "MAX_POINTS"]
 
 #: Plants kept (least recently used dropped first).
@@ -42,6 +44,9 @@ MAX_POINTS = 400_000
 MERGE_QUERY = 4096
 MERGE_FRACTION = 16
 MERGE_PENDING = 100_000
+#: Smallest part of a lookup handed to a worker thread (``threads.split``; each part searches
+#: afresh from its first point, so the parts find what one call finds).
+LOOKUP_PART = 4096
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,9 @@ class PlantPointStore:
 
             G = np.empty((idx.size, snap.G.shape[1]), complex)
             q_idx, q_omega = (np.require(a, requirements=("C", "W")) for a in (idx, omega))  # one kernel signature
-            discrete_kernels.store_lookup(snap.idx, snap.omega, snap.G, q_idx, q_omega, G, hit)
+            threads.split(idx.size, lambda lo, hi: discrete_kernels.store_lookup(
+                snap.idx, snap.omega, snap.G, q_idx[lo:hi], q_omega[lo:hi], G[lo:hi], hit[lo:hi]),
+                min_part=LOOKUP_PART)
         miss = np.flatnonzero(~hit)
         if miss.size:
             new = np.asarray(compute(idx[miss], omega[miss]))

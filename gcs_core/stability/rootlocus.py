@@ -1,4 +1,10 @@
-"""Root locus over a loop-gain multiplier k at one instant: poles of u = −k·y, vectorised over k."""
+"""Root locus over a loop-gain multiplier k at one instant: poles of u = −k·y, vectorised over k.
+
+The poles are the roots of the characteristic polynomials χ_k = den·Dp + k·num·Np
+(``charpoly.closed_loop_poles_poly``), each k started from the roots of the one before (the
+Aberth–Ehrlich continuation the analysis runs along the flight; a k where it does not converge
+falls back to the eigenvalues of the state-space closed loop), so each pole column follows one
+branch; ``tests/core/test_stability_poles.py`` checks them against the eigenvalues at every k."""
 
 from __future__ import annotations
 
@@ -6,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import threads
 from ..model import LoopModel, open_loop_statespace
-from .poles import hidden_mask, loop_zeros, scaled_closed_loop
+from .charpoly import closed_loop_poles_poly
+from .poles import hidden_mask, loop_zeros
 
 __all__ = ["RootLocus", "root_locus"]
 
@@ -48,11 +54,7 @@ def root_locus(model: LoopModel, t_s: float, k=None) -> RootLocus:
     k = np.logspace(-2, 2, 200) if k is None else np.asarray(k, float)
     m1 = model.select([i])
     ol = open_loop_statespace(m1)
-    rep = type(ol)(np.repeat(ol.A, k.size, 0), np.repeat(ol.B, k.size, 0), np.repeat(ol.C, k.size, 0),
-                   np.repeat(ol.D, k.size, 0), ol.states, ol.inputs, ol.outputs)
-    poles = threads.map_rows(np.linalg.eigvals, scaled_closed_loop(rep, k)).astype(complex)
-    mk = m1.select(np.zeros(k.size, int))
-    hidden = hidden_mask(mk, poles)
+    poles, hidden = closed_loop_poles_poly(m1.select(np.zeros(k.size, int)), k)
     olp = np.linalg.eigvals(ol.A[0])
     olp = olp[~hidden_mask(m1, olp[None, :])[0]]
     z, valid = loop_zeros(m1, ol)

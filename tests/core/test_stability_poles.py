@@ -81,3 +81,38 @@ def test_root_locus_changes_stability_at_the_critical_gains():
         assert abs(val[0, 0]) < 1e-8
     df = rl.to_pandas()
     assert set(df.columns) == {"k", "branch", "re", "im"} and len(df) == k.size * rl.poles.shape[1]
+
+
+def _eig_closed_loop(A, B, C, D, k):
+    """Eigenvalues of A − k·B(1 + k·D)⁻¹C for a SISO state-space loop, written out here."""
+    return np.linalg.eigvals(A - k * (B @ C) / (1.0 + k * D[0, 0]))
+
+
+@pytest.mark.parametrize("sample, t_s, k", [
+    ("vls_pitch", 37.0, np.logspace(-2, 2, 120)),      # modes, notch, lag-lead, lowpass: 19 states
+    ("vls_pitch", 101.0, np.logspace(-2, 2, 120)),     # the staging lowpass and the held gains
+    ("vls_pitch", 0.0, np.linspace(3.0, 0.01, 57)),    # k decreasing and linear
+    ("vls_yaw", 62.0, np.concatenate([[0.0], np.logspace(-3, 3, 90)])),  # k = 0: the open loop
+])
+def test_root_locus_poles_are_the_state_space_eigenvalues_at_every_k(sample, t_s, k):
+    """The continuation of the characteristic roots along k gives, at every k, the eigenvalues of
+    the state-space closed loop (as sets, relative 1e-6; the integrator-off placeholder hidden)."""
+    from gcs_core.samples import sample_path
+
+    m = loop_model_from_design(design(load_project(sample_path(sample))))
+    rl = root_locus(m, t_s, k)
+    i = int(np.argmin(np.abs(m.t_s - t_s)))
+    ol = open_loop_statespace(m.select([i]))
+    A, B, C, D = ol.A[0], ol.B[0], ol.C[0], ol.D[0]
+    assert rl.poles.shape == (k.size, ol.nx) and rl.t_s == m.t_s[i]
+    for j, kj in enumerate(k):
+        ref = _eig_closed_loop(A, B, C, D, kj)
+        mine = rl.poles[j]
+        if not m.integrator_on[i]:
+            assert rl.hidden[j].sum() == 1
+        d = np.abs(mine[:, None] - ref[None, :])
+        scale = 1e-6 * np.maximum(np.abs(ref), 1.0)
+        # a matching: each eigenvalue is near a root and each root near an eigenvalue
+        assert np.all(np.min(d, axis=0) <= scale), (kj, np.sort_complex(mine), np.sort_complex(ref))
+        assert np.all(np.min(d, axis=1) <= 1e-6 * np.maximum(np.abs(mine), 1.0))
+        assert rl.stable[j] == bool(np.all(ref.real < 0))  # the placeholder lies at s < 0

@@ -201,3 +201,53 @@ def test_map_rows_of_a_batched_linalg_call_is_the_whole_call(monkeypatch, cpus):
     b = rng.normal(size=(300, 6))
     np.testing.assert_array_equal(threads.map_rows(np.linalg.solve, A, b[:, :, None]),
                                   np.linalg.solve(A, b[:, :, None]))
+
+
+def _blas_threads_after_pool(env_value):
+    """The thread counts of the BLAS libraries (threadpoolctl) in a fresh process, before and after
+    the core's pool starts, with ``GCS_BLAS_THREADS`` set to ``env_value`` (None: unset)."""
+    import os
+
+    code = ("from threadpoolctl import threadpool_info\n"
+            "import numpy, scipy.linalg\n"
+            "from gcs_core import threads\n"
+            "def counts():\n"
+            "    return sorted(i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas')\n"
+            "before = counts()\n"
+            "threads.pool()\n"
+            "print(before, counts())\n")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("GCS_BLAS_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    if env_value is not None:
+        env["GCS_BLAS_THREADS"] = env_value
+    root = Path(__file__).resolve().parents[2]
+    return subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120,
+                          env=env)
+
+
+@pytest.mark.parametrize("env_value, expected", [(None, 1), ("1", 1), ("2", 2), (" 3 ", 3), ("keep", None)])
+def test_the_pool_limits_the_blas_threads(env_value, expected):
+    """numpy's and scipy's OpenBLAS start with a thread per CPU; when the core's pool starts they are
+    limited to GCS_BLAS_THREADS (default 1), and "keep" leaves them as they were."""
+    out = _blas_threads_after_pool(env_value)
+    assert out.returncode == 0, out.stderr
+    before, after = (parse_counts(s) for s in out.stdout.strip().split("] ["))
+    assert len(before) >= 1 and len(before) == len(after)
+    if expected is None:
+        assert after == before
+    else:
+        assert after == [expected] * len(after)
+
+
+def parse_counts(text: str) -> list[int]:
+    """``"[1, 2"`` or ``"1, 2]"`` → [1, 2] (the two halves of the printed pair of lists)."""
+    return [int(x) for x in text.strip("[] \n").split(",") if x.strip()]
+
+
+@pytest.mark.parametrize("env_value", ["0", "-1", "two", ""])
+def test_a_bad_blas_thread_limit_is_a_one_line_error(env_value):
+    out = _blas_threads_after_pool(env_value)
+    assert out.returncode != 0
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith("ValueError: environment variable GCS_BLAS_THREADS=")
+    assert "whole number ≥ 1" in last and "'keep'" in last
