@@ -23,11 +23,11 @@ from .describing import LimitCycle, df_locus, nozzle_nonlinearities, predict_lim
 from .fastloop import LoopEvaluator
 from .grid import FrequencyGrid, adaptive_grid
 from .margins import Crossings, grid_crossings, phase_margins, stability_interval
-from .charpoly import closed_loop_poles_poly, closed_loop_polynomial
+from .charpoly import closed_loop_poles_poly, closed_loop_polynomial, loop_zeros_poly
 from .flex import FlexFigures, flex_classes, flex_figures, mode_poles
 from .flex_dispersion import ModeWorstCase, mode_worst_case, worst_case_columns
 from .nyquist import nyquist_unstable
-from .poles import loop_zeros, max_real_part
+from .poles import max_real_part
 from .verdict import MAX_ORDER, cross_checked_poles, required_orders
 
 __all__ = ["StabilityResult", "NicholsData", "analyze", "analyze_model", "with_mode_worst_case",
@@ -158,7 +158,7 @@ class StabilityResult:
         if not self.with_zeros:
             return None, None
         scale = np.max(np.where(self.poles_hidden, 0.0, np.abs(self.poles)), axis=1)
-        return loop_zeros(self.model, self.loop, scale)
+        return loop_zeros_poly(replace(self.model, pade_order=self.loop_pade_order), self.loop.A.shape[1], scale)
 
     @property
     def zeros(self) -> np.ndarray | None:

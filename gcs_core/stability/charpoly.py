@@ -32,9 +32,10 @@ import numpy as np
 from ..model import LoopModel, open_loop_statespace, pade_coefficients, rigid_polynomials
 from ..model.loop import INTEGRATOR_OFF_POLE
 from . import polyroots
-from .poles import closed_loop_poles, hidden_mask
+from .poles import closed_loop_poles, hidden_mask, loop_zeros
 
-__all__ = ["loop_polynomials", "section_polynomials", "closed_loop_polynomial", "closed_loop_poles_poly"]
+__all__ = ["loop_polynomials", "section_polynomials", "closed_loop_polynomial", "closed_loop_poles_poly",
+           "loop_zeros_poly", "zeros_roots"]
 
 #: Aberth iterations per instant before the instant falls back to the eigenvalue solver.
 MAX_ITER = 60
@@ -152,3 +153,63 @@ def closed_loop_poles_poly(model: LoopModel, k=1.0, chi: np.ndarray | None = Non
         out[bad] = closed_loop_poles(sub, open_loop_statespace(sub), k if np.ndim(k) == 0 else
                                      np.asarray(k)[bad])[0]
     return out, hidden_mask(model, out)
+
+
+def loop_zeros_poly(model: LoopModel, nx: int, pole_scale) -> tuple[np.ndarray, np.ndarray]:
+    """(zeros (n, nx + 1) complex [rad/s], valid (n, nx + 1) bool) of the Padé loop L of ``model``
+    (its ``pade_order``), which has ``nx`` states: :func:`zeros_roots`, and ``poles.loop_zeros``
+    (the pencil of the state-space model) at the instants where the iteration did not converge.
+    ``tests/core/test_stability_poles.py`` compares both at every instant of the samples."""
+    lam, valid, ok = zeros_roots(model, nx, pole_scale)
+    bad = np.flatnonzero(~ok)
+    if bad.size:
+        sub = model.select(bad)
+        lam[bad], valid[bad] = loop_zeros(sub, open_loop_statespace(sub), np.asarray(pole_scale, float)[bad])
+    return lam, valid
+
+
+def zeros_roots(model: LoopModel, nx: int, pole_scale) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(zeros (n, nx + 1) complex [rad/s], valid (n, nx + 1) bool, ok (n,) bool) of the Padé loop
+    L = num·Np/(den·Dp) with ``nx`` states (``open_loop_statespace``): the roots of num·Np, in the
+    layout of ``poles.loop_zeros`` (NaN and
+    invalid where there is no finite zero; |z| above ``ZERO_LIMIT_FACTOR``·max(``pole_scale``, 1)
+    is taken as infinite, as there).
+
+    Where the integrator is off, KI = 0 and num = s·q with den = s·p (the integrator's s, which the
+    state-space model replaces by its decoupled placeholder): the zeros are the roots of q·Np.  The
+    rows of one degree (trailing zero coefficients dropped) run the Aberth–Ehrlich continuation of
+    :func:`closed_loop_poles_poly` in runs of consecutive instants; ``ok`` is False where it did
+    not converge (the caller takes those rows from the pencil)."""
+    from .poles import ZERO_LIMIT_FACTOR
+
+    num, _ = loop_polynomials(model)
+    if model.delay > 0:
+        pn, _ = pade_coefficients(model.delay, model.pade_order)
+        num = _pmul(num, pn[::-1])
+    n = model.n
+    off = ~np.asarray(model.integrator_on, bool)
+    lam = np.full((n, nx + 1), np.nan + 0j)
+    ok = np.zeros(n, bool)
+    lead = np.abs(num).max(axis=1, initial=0.0)
+    first = np.where(off, 1, 0)  # the integrator-off rows drop the root s = 0 (num[:, 0] is 0 there)
+    nz = np.abs(num) > 0.0
+    deg = np.where(nz.any(axis=1), num.shape[1] - 1 - np.argmax(nz[:, ::-1], axis=1), 0) - first
+    key = deg * 2 + off
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    for a, b in zip(starts, np.r_[starts[1:], n]):
+        d, f = int(deg[a]), int(first[a])
+        if d <= 0:
+            ok[a:b] = lead[a:b] > 0.0
+            continue
+        p = np.ascontiguousarray(num[a:b, f:f + d + 1] / num[a:b, f + d:f + d + 1])
+        z0 = np.roots(p[0, ::-1]).astype(complex)
+        out, good = np.empty((b - a, d), complex), np.zeros(b - a, np.bool_)
+        if z0.size == d and np.all(np.isfinite(z0)):
+            polyroots.aberth_continuation(p, z0, MAX_ITER, out, good)
+        lam[a:b, :d] = np.where(good[:, None], out, np.nan)
+        ok[a:b] = good
+    scale = np.maximum(np.asarray(pole_scale, float), 1.0)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(lam) & (np.abs(lam) <= ZERO_LIMIT_FACTOR * scale[:, None])
+    return np.where(valid, lam, np.nan + 0j), valid, ok
+

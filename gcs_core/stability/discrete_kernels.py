@@ -103,9 +103,9 @@ def plant_points(H, g_new, g_old, c, D, idx, omega, sample_s, d, fpos, out):
 
 
 @njit(inline="always", **JIT_OPTIONS)
-def _controller_at(args, i, z, zi):
-    """(k_θ, k_ω) of instant i at z (module docstring)."""
-    beta, alpha, KP, KI, KD, feed, T = args[5], args[6], args[7], args[8], args[9], args[10], args[11]
+def _controller_at(beta, alpha, KP, KI, KD, feed, T, i, z, zi):
+    """(k_θ, k_ω) of instant i at z (module docstring), from ``args[5:12]`` unpacked once by the
+    caller (taking the tuple here costs the reference counting of its arrays at every point)."""
     s = 1.0 + 0.0j
     for k in range(beta.shape[1]):
         s *= ((beta[i, k, 0] + zi * (beta[i, k, 1] + zi * beta[i, k, 2]))
@@ -126,7 +126,7 @@ def _loop_at(args, i, w, M, r):
     _plant_solve(H, g_new, g_old, i, z, zi, M, r)
     zd = cmath.exp(-1j * (w * T * d))
     zf = zi if fpos else 1.0 + 0.0j
-    kt, kr = _controller_at(args, i, z, zi)
+    kt, kr = _controller_at(args[5], args[6], args[7], args[8], args[9], args[10], T, i, z, zi)
     return kt * _plant_output(c, D, i, 0, r, zf, zd) + kr * _plant_output(c, D, i, 1, r, zf, zd)
 
 
@@ -134,10 +134,10 @@ def _loop_at(args, i, w, M, r):
 def loop_from_plant(args, idx, omega, G, out):
     """``out[m]`` = L(e^{jω_m T}) of instant ``idx[m]`` from the plant's (θ_m, ω_m)/u there,
     ``G[m, :]`` (:func:`plant_points`): k_θ·G_θ + k_ω·G_ω."""
-    T = args[11]
+    beta, alpha, KP, KI, KD, feed, T = args[5], args[6], args[7], args[8], args[9], args[10], args[11]
     for m in range(idx.size):
         z = cmath.exp(1j * omega[m] * T)
-        kt, kr = _controller_at(args, idx[m], z, 1.0 / z)
+        kt, kr = _controller_at(beta, alpha, KP, KI, KD, feed, T, idx[m], z, 1.0 / z)
         out[m] = kt * G[m, 0] + kr * G[m, 1]
 
 
@@ -178,9 +178,11 @@ def refine_crossings(args, idx, a, b, fa, fb, is_phase, ph_l, L_l, target, iters
 
 
 @njit(inline="always", **JIT_OPTIONS)
-def _before(idx, omega, p, qi, qw):
-    """Point p of (``idx``, ``omega``) comes before (qi, qw) in the order (instant, ω)."""
-    return idx[p] < qi or (idx[p] == qi and omega[p] < qw)
+def _before(i, w, qi, qw):
+    """The point (i, w) comes before (qi, qw) in the order (instant, ω).  Scalars: an inlined
+    helper that takes the arrays costs their reference counting at every call (about 10× the
+    search itself)."""
+    return i < qi or (i == qi and w < qw)
 
 
 @njit(inline="always", **JIT_OPTIONS)
@@ -193,14 +195,14 @@ def _lower_bound(idx, omega, qi, qw, lo, fresh):
         lo, hi = 0, n
     else:
         step, hi = 1, lo
-        while hi < n and _before(idx, omega, hi, qi, qw):
+        while hi < n and _before(idx[hi], omega[hi], qi, qw):
             lo = hi + 1
             hi = lo + step
             step *= 2
         hi = min(hi, n)
     while lo < hi:
         mid = (lo + hi) // 2
-        if _before(idx, omega, mid, qi, qw):
+        if _before(idx[mid], omega[mid], qi, qw):
             lo = mid + 1
         else:
             hi = mid
@@ -215,7 +217,7 @@ def sorted_positions(idx, omega, q_idx, q_omega, out):
     gallops on from the last one; a query before the last one starts afresh."""
     lo = 0
     for m in range(q_idx.size):
-        fresh = m == 0 or _before(q_idx, q_omega, m, q_idx[m - 1], q_omega[m - 1])
+        fresh = m == 0 or _before(q_idx[m], q_omega[m], q_idx[m - 1], q_omega[m - 1])
         lo = _lower_bound(idx, omega, q_idx[m], q_omega[m], lo, fresh)
         out[m] = lo
 
@@ -229,7 +231,7 @@ def store_lookup(s_idx, s_omega, s_G, q_idx, q_omega, G, hit):
     lo = 0
     n = s_idx.size
     for m in range(q_idx.size):
-        fresh = m == 0 or _before(q_idx, q_omega, m, q_idx[m - 1], q_omega[m - 1])
+        fresh = m == 0 or _before(q_idx[m], q_omega[m], q_idx[m - 1], q_omega[m - 1])
         lo = _lower_bound(s_idx, s_omega, q_idx[m], q_omega[m], lo, fresh)
         hit[m] = lo < n and s_idx[lo] == q_idx[m] and s_omega[lo] == q_omega[m]
         if hit[m]:

@@ -116,3 +116,51 @@ def test_root_locus_poles_are_the_state_space_eigenvalues_at_every_k(sample, t_s
         assert np.all(np.min(d, axis=0) <= scale), (kj, np.sort_complex(mine), np.sort_complex(ref))
         assert np.all(np.min(d, axis=1) <= 1e-6 * np.maximum(np.abs(mine), 1.0))
         assert rl.stable[j] == bool(np.all(ref.real < 0))  # the placeholder lies at s < 0
+
+
+def _sample_loop(sample):
+    from dataclasses import replace
+
+    from gcs_core.samples import sample_path
+
+    m = loop_model_from_design(design(load_project(sample_path(sample))))
+    st = analyze_model(m)
+    scale = np.max(np.where(st.poles_hidden, 0.0, np.abs(st.poles)), axis=1)
+    return replace(m, pade_order=st.loop_pade_order), st.loop, scale
+
+
+@pytest.mark.parametrize("sample", ["vls_pitch", "vls_yaw"])
+def test_loop_zeros_from_the_numerator_roots_are_the_pencil_zeros(sample):
+    """The roots of num·Np (charpoly.zeros_roots) converge at every instant of the samples (integrator
+    off at lift-off included) and are, as sets, the finite eigenvalues of the state-space pencil
+    (poles.loop_zeros), relative 1e-6; each makes L vanish."""
+    from gcs_core.stability.charpoly import zeros_roots
+
+    m, ol, scale = _sample_loop(sample)
+    lam, valid, ok = zeros_roots(m, ol.nx, scale)
+    ref, ref_valid = loop_zeros(m, ol, scale)
+    assert ok.all() and (~m.integrator_on).sum() > 0
+    assert lam.shape == ref.shape and np.array_equal(valid.sum(axis=1), ref_valid.sum(axis=1))
+    for i in range(m.n):
+        a, b = lam[i][valid[i]], ref[i][ref_valid[i]]
+        d = np.abs(a[:, None] - b[None, :])
+        assert np.all(np.min(d, axis=0) <= 1e-6 * np.maximum(np.abs(b), 1.0)), (m.t_s[i], a, b)
+        assert np.all(np.min(d, axis=1) <= 1e-6 * np.maximum(np.abs(a), 1.0)), (m.t_s[i], a, b)
+    assert np.all(np.isnan(lam[~valid]))
+    for i in (0, 74, 202):  # |L(z)| ≪ |L| nearby, unless a pole of L cancels z (the notch on the mode)
+        poles = np.linalg.eigvals(ol.A[i])
+        for z in lam[i][valid[i]]:
+            G = lambda s: (ol.C[i] @ np.linalg.solve(s * np.eye(ol.nx) - ol.A[i], ol.B[i]) + ol.D[i])[0, 0]
+            if np.min(np.abs(poles - z)) > 1e-6 * abs(z):
+                assert abs(G(z)) <= 1e-6 * abs(G(z * (1 + 1e-3) + 1e-3))
+
+
+def test_loop_zeros_fall_back_to_the_pencil_where_the_roots_do_not_converge(monkeypatch):
+    from gcs_core.stability import charpoly, polyroots
+
+    m, ol, scale = _sample_loop("vls_pitch")
+    monkeypatch.setattr(polyroots, "aberth_continuation", lambda p, z0, maxit, out, ok: None)  # ok stays False
+    lam, valid = charpoly.loop_zeros_poly(m, ol.nx, scale)
+    ref, ref_valid = loop_zeros(m, ol, scale)
+    assert np.array_equal(valid, ref_valid)
+    assert np.allclose(lam[valid], ref[ref_valid], rtol=1e-12, atol=0)
