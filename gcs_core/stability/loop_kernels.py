@@ -46,7 +46,7 @@ SEC_B2, SEC_B1, SEC_B0, SEC_A2, SEC_A1, SEC_A0, N_SEC_COLS = range(7)
 CF_GYRO_W2, CF_GYRO_2ZW, CF_ACT_W2, CF_ACT_2ZW, N_CF = range(5)
 
 __all__ = ["JIT_OPTIONS", "eval_points", "eval_rows", "grid_rows", "pad_rows", "crossing_brackets",
-           "refine_crossings", "flex_modes"]
+           "refine_crossings", "flex_modes", "group_extreme_rows"]
 
 
 @njit(inline="always", **_JIT)
@@ -586,3 +586,18 @@ def flex_modes(table, ci, cf, omega, lnmag, arg, phase, count, lo, hi, w_mode, l
             dmin = min(dmin, _distance_180(end_ph))
             w_right[i, j] = end_w
             dist_deg[i, j] = dmin
+
+
+@njit(**_JIT)
+def group_extreme_rows(instant, key, sign, out):
+    """``out[i]`` ← the row r of instant i (``instant[r]`` = i) of the smallest ``sign``·``key[r]``:
+    the first such row in row order; a NaN key only where every key of the instant is NaN (its
+    first row).  ``out`` (n,) comes filled with −1, which stays where an instant has no row.
+    One pass (``margins.group_extreme``)."""
+    best = np.empty(out.size)
+    for r in range(instant.size):
+        i = instant[r]
+        k = sign * key[r]
+        if out[i] < 0 or k < best[i] or (best[i] != best[i] and k == k):
+            out[i] = r
+            best[i] = k

@@ -233,14 +233,14 @@ def grid_crossings(ev: LoopEvaluator, omega, phase, a, lnmag, iters: int = 30) -
 
 
 def group_extreme(instant: np.ndarray, key: np.ndarray, n: int, mode: str = "min") -> np.ndarray:
-    """Per instant 0…n−1, the row index of the smallest (or largest) ``key``; −1 for none."""
-    out = np.full(n, -1, dtype=int)
+    """Per instant 0…n−1, the row index of the smallest (or largest) ``key``; −1 for none.  Ties go
+    to the first row, a NaN key counts only where the instant has no other (the order of a stable
+    sort by (instant, key), NaN last): ``loop_kernels.group_extreme_rows``, one pass."""
+    out = np.full(n, -1, dtype=np.int64)
     if instant.size == 0:
         return out
-    o = np.lexsort((key if mode == "min" else -key, instant))
-    first = np.ones(o.size, bool)
-    first[1:] = instant[o][1:] != instant[o][:-1]
-    out[instant[o][first]] = o[first]
+    loop_kernels.group_extreme_rows(np.ascontiguousarray(instant, np.int64), np.ascontiguousarray(key, float),
+                                    1.0 if mode == "min" else -1.0, out)
     return out
 
 

@@ -152,3 +152,32 @@ def test_group_extreme():
     key = np.array([3.0, 1.0, 5.0, 7.0, 6.0])
     assert list(group_extreme(inst, key, 4, "min")) == [1, -1, 2, -1]
     assert list(group_extreme(inst, key, 4, "max")) == [0, -1, 3, -1]
+
+
+def _group_extreme_by_sort(instant, key, n, mode):
+    """The definition, by a stable sort on (instant, key) (NaN sorts last): the first row of each instant."""
+    out = np.full(n, -1)
+    o = np.lexsort((key if mode == "min" else -key, instant))
+    first = np.ones(o.size, bool)
+    first[1:] = instant[o][1:] != instant[o][:-1]
+    out[instant[o][first]] = o[first]
+    return out
+
+
+@pytest.mark.parametrize("mode", ["min", "max"])
+@pytest.mark.parametrize("seed, rows, n, levels, nan_share", [
+    (0, 50, 7, 3, 0.0),          # many ties
+    (1, 500, 40, 1000, 0.1),     # NaN keys here and there
+    (2, 200, 5, 2, 0.8),         # mostly NaN: some instants have only NaN keys
+    (3, 1, 3, 1, 0.0),           # one row
+    (4, 3000, 300, 50, 0.02),    # instants in any order
+])
+def test_group_extreme_is_the_first_row_of_a_stable_sort(seed, rows, n, levels, nan_share, mode):
+    rng = np.random.default_rng(seed)
+    instant = rng.integers(0, n, rows)
+    key = rng.integers(-levels, levels + 1, rows).astype(float)
+    key[rng.random(rows) < nan_share] = np.nan
+    key[rng.random(rows) < 0.05] = np.inf
+    key[rng.random(rows) < 0.05] = -np.inf
+    key[key == 0.0] = np.where(rng.random(int(np.sum(key == 0.0))) < 0.5, -0.0, 0.0)
+    assert np.array_equal(group_extreme(instant, key, n, mode), _group_extreme_by_sort(instant, key, n, mode))
