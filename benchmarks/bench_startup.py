@@ -8,7 +8,9 @@ Measured in fresh processes, each figure the median of ``--repeat`` runs, agains
 so that the machine's load hits both alike):
 
 * ``gcs design vls_pitch``, ``gcs analyze vls_pitch`` and ``gcs simulate vls_pitch`` wall time,
-  with a warm numba cache (one untimed run first);
+  with a warm numba cache (one untimed run first); and ``gcs analyze`` of the sample without its
+  four robustness cases and its two mode boxes (the nominal continuous and sampled-data analyses
+  alone: the sample's full analysis is about 235 nominal-sized ones);
 * the first call after an install with an empty numba cache (``NUMBA_CACHE_DIR`` set to an empty
   temporary folder): ``gcs analyze`` (what a user who skipped ``gcs warmup`` waits for) and
   ``gcs warmup`` itself (the one-time compile that ``make`` runs);
@@ -88,18 +90,36 @@ def gcs(*args, out: Path | None = None) -> list[str]:
     return [PY, "-m", "gcs_core.cli", *args] + (["--out", str(out)] if out is not None else [])
 
 
+def nominal_project(name: str, tree: Path, work: Path) -> Path:
+    """The tree's ``vls_pitch`` without robustness cases and mode boxes (``analysis.time_shifts_s``,
+    ``dispersions`` and ``mode_dispersions`` empty), next to a link to the tree's sample data: the
+    nominal continuous and sampled-data analyses alone."""
+    import json
+
+    folder = work / f"nominal_{name}"
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "data").symlink_to(tree / "sample_projects" / "data", target_is_directory=True)
+    project = json.loads((tree / "sample_projects" / "vls_pitch.json").read_text())
+    project["analysis"].update(time_shifts_s=[], dispersions=[], mode_dispersions=[])
+    path = folder / "vls_pitch_nominal.json"
+    path.write_text(json.dumps(project))
+    return path
+
+
 def cli_figures(trees: dict, repeat: int, work: Path) -> dict:
     """{(tree, what): median wall [s]} for the baseline and the warm CLI commands."""
-    cmds = {"design": ("design", "vls_pitch"), "analyze": ("analyze", "vls_pitch"),
-            "simulate": ("simulate", "vls_pitch")}
+    samples: dict = {}
+    cmds = {}
     for name, tree in trees.items():  # warm the numba cache of each tree (untimed)
+        cmds[name] = {"design": ("design", "vls_pitch"), "analyze": ("analyze", "vls_pitch"),
+                      "analyze_nominal": ("analyze", str(nominal_project(name, tree, work))),
+                      "simulate": ("simulate", "vls_pitch")}
         wall(gcs("analyze", "vls_pitch", out=work / f"{name}_warm"), env=tree_env(tree))
         wall(gcs("simulate", "vls_pitch", out=work / f"{name}_warm"), env=tree_env(tree))
-    samples: dict = {}
     for _ in range(repeat):
         for name, tree in trees.items():
             samples.setdefault((name, "baseline"), []).append(wall(BASELINE, env=tree_env(tree)))
-            for what, args in cmds.items():
+            for what, args in cmds[name].items():
                 samples.setdefault((name, what), []).append(
                     wall(gcs(*args, out=work / f"{name}_{what}"), env=tree_env(tree)))
     return {k: statistics.median(v) for k, v in samples.items()}
@@ -177,6 +197,7 @@ ROWS = [  # (key, label, ratio against: "baseline", "later_page" or None, target
     ("baseline", 'python -c "import numpy, scipy.linalg"', None, None),
     ("design", "gcs design vls_pitch", "baseline", 3.0),
     ("analyze", "gcs analyze vls_pitch (warm cache)", "baseline", 5.0),
+    ("analyze_nominal", "  the same, no cases, no mode boxes", "baseline", None),
     ("simulate", "gcs simulate vls_pitch (warm cache)", "baseline", None),
     ("analyze_cold", "gcs analyze, empty numba cache", "baseline", None),
     ("warmup_cold", "gcs warmup, empty numba cache", "baseline", None),

@@ -808,7 +808,18 @@ def time_grid(step: float, jumps: list[float]) -> list[float]:
 # ============================================================================ main
 def main(out_dir: str = OUT_DIR) -> None:
     """Check the building blocks (:func:`self_check`), then write both planes' files into
-    ``out_dir``/vls_pitch and ``out_dir``/vls_yaw (default: the shipped ``data`` folder)."""
+    ``out_dir``/vls_pitch and ``out_dir``/vls_yaw (default: the shipped ``data`` folder).
+
+    BLAS runs on one thread meanwhile: the last bits of the mode shapes (``eigh``) depend on the
+    number of BLAS threads, and so would the 6th digit of a few numbers in ``structure.csv`` on a
+    machine with another number of CPUs, or in a process where GCS Studio already set the limit."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        _main(out_dir)
+
+
+def _main(out_dir: str) -> None:
     self_check()
     traj = fly()
     t = traj["t"]
