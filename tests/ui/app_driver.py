@@ -93,6 +93,14 @@ def wait_data(page, names, timeout_ms=30_000):
     return lengths(page, names)
 
 
+def wait_run_done(page, timeout_ms=120_000):
+    """Wait until the Performance tab's run has finished (its button reads "Run simulations" again:
+    the responses, the indexes table and the verdicts are then all shown).  A loaded machine runs a
+    full flight in tens of seconds, so a test waits for this before it looks at the results (if the
+    click has not reached the server yet, this returns at once and the next wait still applies)."""
+    expect(page.locator(".gcs-perf-run button")).to_have_text("Run simulations", timeout=timeout_ms)
+
+
 def column(page, name, col):
     return page.evaluate(JS_COLUMN, [name, col])
 

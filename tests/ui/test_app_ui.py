@@ -54,6 +54,7 @@ def test_every_tab_has_plot_data(app_page):
     # Performance: a run shows a progress bar, then responses and an indexes table with pass/fail
     drv.click_tab(page, "Performance")
     page.locator(".gcs-perf-run button").click()
+    drv.wait_run_done(page)
     got = drv.wait_data(page, ["perf_theta", "perf_nozzle", "perf_theta_ref", "perf_nozzle_band"], 60_000)
     assert got["perf_theta"] >= 1
     expect(page.locator(".tabulator-row").first).to_be_visible(timeout=10_000)
@@ -152,6 +153,7 @@ def test_full_flight_scenario_runs(app_page):
     page.locator(".gcs-perf-instants .choices__button").first.click()  # only the flight this time
     drv.close_choices(page)
     page.locator(".gcs-perf-run button").click()
+    drv.wait_run_done(page)
     got = drv.wait_data(page, ["perf_flight_error", "perf_flight_nozzle"], 90_000)
     assert got["perf_flight_nozzle"] == 1
     assert drv.lengths(page, ["perf_theta"])["perf_theta"] == 0

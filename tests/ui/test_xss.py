@@ -152,8 +152,9 @@ def test_payloads_are_shown_literally_and_never_run(watched_page, tmp_path):
     drv.close_choices(page)
     page.locator(".gcs-perf-instants .choices__button").first.click()  # the scenario only
     page.locator(".gcs-perf-run button").click()
+    drv.wait_run_done(page)
     drv.wait_data(page, ["perf_theta"], 90_000)
-    expect(page.locator(".tabulator-row", has_text="step").first).to_contain_text(SC_STEP, timeout=30_000)
+    expect(page.locator(".tabulator-row", has_text="step").first).to_contain_text(SC_STEP, timeout=120_000)
     page.locator(".gcs-perf-run button").scroll_into_view_if_needed()
     x, y = page.evaluate(JS_LINE_POINT, ["perf_theta"])
     page.mouse.move(x - 3, y)
