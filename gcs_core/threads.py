@@ -70,7 +70,7 @@ def pool() -> ThreadPoolExecutor:
 def limit_blas() -> int | None:
     """Limit the BLAS libraries loaded in this process (numpy's and scipy's OpenBLAS, MKL, …) to
     ``GCS_BLAS_THREADS`` threads, default 1 (module doc); returns the limit, None for "keep".
-    A bad value is a ``ValueError`` naming the variable."""
+    A bad value is an ``InputError`` (a ``ValueError``) naming the variable: the CLI exits with 2."""
     raw = os.environ.get(BLAS_THREADS_ENV, "1").strip()
     if raw.lower() == "keep":
         return None
@@ -79,8 +79,10 @@ def limit_blas() -> int | None:
     except ValueError:
         limit = 0
     if limit < 1:
-        raise ValueError(f"environment variable {BLAS_THREADS_ENV}={raw!r}: expected a whole number ≥ 1 "
-                         "(BLAS threads) or 'keep'")
+        from .errors import InputError
+
+        raise InputError(f"{raw!r} is not a whole number ≥ 1 (BLAS threads) or 'keep'", source="environment",
+                         key=BLAS_THREADS_ENV)
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=limit, user_api="blas")

@@ -171,13 +171,13 @@ def loop_zeros_poly(model: LoopModel, nx: int, pole_scale) -> tuple[np.ndarray, 
 def zeros_roots(model: LoopModel, nx: int, pole_scale) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(zeros (n, nx + 1) complex [rad/s], valid (n, nx + 1) bool, ok (n,) bool) of the Padé loop
     L = num·Np/(den·Dp) with ``nx`` states (``open_loop_statespace``): the roots of num·Np, in the
-    layout of ``poles.loop_zeros`` (NaN and
-    invalid where there is no finite zero; |z| above ``ZERO_LIMIT_FACTOR``·max(``pole_scale``, 1)
-    is taken as infinite, as there).
+    layout of ``poles.loop_zeros`` (NaN and invalid where there is no finite zero; |z| above
+    ``ZERO_LIMIT_FACTOR``·max(``pole_scale``, 1) is taken as infinite, as there).
 
     Where the integrator is off, KI = 0 and num = s·q with den = s·p (the integrator's s, which the
-    state-space model replaces by its decoupled placeholder): the zeros are the roots of q·Np.  The
-    rows of one degree (trailing zero coefficients dropped) run the Aberth–Ehrlich continuation of
+    state-space model replaces by its decoupled placeholder): the zeros are the roots of q·Np (a row
+    whose num(0) is not exactly 0 there is left to the pencil).  The rows of one degree (trailing
+    zero coefficients dropped) run the Aberth–Ehrlich continuation of
     :func:`closed_loop_poles_poly` in runs of consecutive instants; ``ok`` is False where it did
     not converge (the caller takes those rows from the pencil)."""
     from .poles import ZERO_LIMIT_FACTOR
@@ -206,6 +206,7 @@ def zeros_roots(model: LoopModel, nx: int, pole_scale) -> tuple[np.ndarray, np.n
         out, good = np.empty((b - a, d), complex), np.zeros(b - a, np.bool_)
         if z0.size == d and np.all(np.isfinite(z0)):
             polyroots.aberth_continuation(p, z0, MAX_ITER, out, good)
+        good &= ~off[a:b] | (num[a:b, 0] == 0.0)
         lam[a:b, :d] = np.where(good[:, None], out, np.nan)
         ok[a:b] = good
     scale = np.maximum(np.asarray(pole_scale, float), 1.0)

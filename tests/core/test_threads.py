@@ -249,5 +249,17 @@ def test_a_bad_blas_thread_limit_is_a_one_line_error(env_value):
     out = _blas_threads_after_pool(env_value)
     assert out.returncode != 0
     last = out.stderr.strip().splitlines()[-1]
-    assert last.startswith("ValueError: environment variable GCS_BLAS_THREADS=")
-    assert "whole number ≥ 1" in last and "'keep'" in last
+    assert last == (f"gcs_core.errors.InputError: environment: GCS_BLAS_THREADS: {env_value!r} is not a whole "
+                    "number ≥ 1 (BLAS threads) or 'keep'")
+
+
+def test_the_cli_refuses_a_bad_blas_thread_limit_with_exit_2(tmp_path):
+    import os
+
+    env = {**os.environ, "GCS_BLAS_THREADS": "two"}
+    out = subprocess.run([sys.executable, "-m", "gcs_core.cli", "analyze", "vls_pitch", "--out", str(tmp_path / "o")],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "gcs: error: environment: GCS_BLAS_THREADS: 'two' is not a whole number ≥ 1 (BLAS threads) or 'keep'"]
+    assert not (tmp_path / "o").exists()
