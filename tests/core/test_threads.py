@@ -3,6 +3,8 @@ thread: every stability figure and every simulated history bit-identical, in two
 parts; the poles identical to ``closed_loop_poles_poly`` and equal (as sets) to the eigenvalues of
 the state-space closed loop."""
 
+import json
+import os
 import subprocess
 import sys
 import threading
@@ -205,17 +207,17 @@ def test_map_rows_of_a_batched_linalg_call_is_the_whole_call(monkeypatch, cpus):
 
 def _blas_threads_after_pool(env_value):
     """The thread counts of the BLAS libraries (threadpoolctl) in a fresh process, before and after
-    the core's pool starts, with ``GCS_BLAS_THREADS`` set to ``env_value`` (None: unset)."""
-    import os
-
-    code = ("from threadpoolctl import threadpool_info\n"
+    the core's pool starts, with ``GCS_BLAS_THREADS`` set to ``env_value`` (None: unset), printed as
+    the JSON pair [before, after]."""
+    code = ("import json\n"
+            "from threadpoolctl import threadpool_info\n"
             "import numpy, scipy.linalg\n"
             "from gcs_core import threads\n"
             "def counts():\n"
             "    return sorted(i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas')\n"
             "before = counts()\n"
             "threads.pool()\n"
-            "print(before, counts())\n")
+            "print(json.dumps([before, counts()]))\n")
     env = {k: v for k, v in os.environ.items()
            if k not in ("GCS_BLAS_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
     if env_value is not None:
@@ -231,17 +233,12 @@ def test_the_pool_limits_the_blas_threads(env_value, expected):
     limited to GCS_BLAS_THREADS (default 1), and "keep" leaves them as they were."""
     out = _blas_threads_after_pool(env_value)
     assert out.returncode == 0, out.stderr
-    before, after = (parse_counts(s) for s in out.stdout.strip().split("] ["))
+    before, after = json.loads(out.stdout.strip().splitlines()[-1])
     assert len(before) >= 1 and len(before) == len(after)
     if expected is None:
         assert after == before
     else:
         assert after == [expected] * len(after)
-
-
-def parse_counts(text: str) -> list[int]:
-    """``"[1, 2"`` or ``"1, 2]"`` → [1, 2] (the two halves of the printed pair of lists)."""
-    return [int(x) for x in text.strip("[] \n").split(",") if x.strip()]
 
 
 @pytest.mark.parametrize("env_value", ["0", "-1", "two", ""])
@@ -254,8 +251,6 @@ def test_a_bad_blas_thread_limit_is_a_one_line_error(env_value):
 
 
 def test_the_cli_refuses_a_bad_blas_thread_limit_with_exit_2(tmp_path):
-    import os
-
     env = {**os.environ, "GCS_BLAS_THREADS": "two"}
     out = subprocess.run([sys.executable, "-m", "gcs_core.cli", "analyze", "vls_pitch", "--out", str(tmp_path / "o")],
                          cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
