@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import deque
 
 import numpy as np
 import panel as pn
@@ -17,6 +18,12 @@ from gcs_core.design.weights import MAX_QALPHA
 from .. import palette
 from .. import plots
 from .base import TabView, bokeh, guarded, markdown
+
+
+#: Slider positions set from the server whose browser echo a LogSlider still expects (a typed value
+#: and an undo close behind it; a position the browser does not echo, one already on its step,
+#: stays at most this long).
+ECHOES = 2
 
 
 class LogSlider(pn.viewable.Viewer):
@@ -42,13 +49,23 @@ class LogSlider(pn.viewable.Viewer):
                                              css_classes=[f"gcs-slider-{name_key}"])
         self.entry = pn.widgets.FloatInput(value=value, width=90, margin=(18, 5, 2, 0), css_classes=[f"gcs-entry-{name_key}"], start=1e-12)
         self._guard = False
+        #: slider positions set here (a typed value, an undo, a loaded project) whose snapped echo
+        #: from the browser may still come back, oldest first; an echo is used up when it arrives
+        self._echoes: deque = deque(maxlen=ECHOES)
         self.slider.param.watch(self._from_slider, "value")
         self.entry.param.watch(self._from_entry, "value")
 
     def _from_slider(self, event):
         if self._guard:
             return
-        if abs(event.new - math.log10(self.value)) <= 0.5 * self.slider.step + 1e-12:
+        tol = 0.5 * self.slider.step + 1e-12
+        for j, x in enumerate(self._echoes):
+            if abs(event.new - x) <= tol:
+                # the late echo of a position set here (typed, then undone before the echo came
+                # back): not a move of the user's
+                del self._echoes[j]
+                return
+        if abs(event.new - math.log10(self.value)) <= tol:
             # the browser's echo of a value set here (a typed entry), snapped to the slider's step:
             # not a move of the user's, so the typed value stays
             return
@@ -73,19 +90,22 @@ class LogSlider(pn.viewable.Viewer):
                 self.entry.value = float(f"{v:.4g}")
             if source != "slider":
                 x = math.log10(v)
-                self.slider.start, self.slider.end = min(self.slider.start, x), max(self.slider.end, x)
-                self.slider.value = x
+                self._show_position(x)
             self.value = v
         finally:
             self._guard = False
+
+    def _show_position(self, x: float) -> None:
+        """Move the slider to log10 position ``x`` (inside the guard) and expect its echo."""
+        self.slider.start, self.slider.end = min(self.slider.start, x), max(self.slider.end, x)
+        self.slider.value = x
+        self._echoes.append(x)
 
     def sync(self, v: float) -> None:
         """Show ``v`` without emitting (a project was loaded)."""
         self._guard = True
         try:
-            x = math.log10(v)
-            self.slider.start, self.slider.end = min(self.slider.start, x), max(self.slider.end, x)
-            self.slider.value = x
+            self._show_position(math.log10(v))
             self.entry.value = float(f"{v:.4g}")
             self.value = v
         finally:

@@ -70,6 +70,8 @@ def test_typed_notch_zeta_changes_bode_and_margins_and_undo_restores(app_page):
     drv.wait_changed(page, "stab_margins", "gm_high", stab_before, 60_000)
     drv.click_tab(page, "Filters")
     drv.wait_equal(page, "flt_margins", "gm_high", drv.column(page, "stab_margins", "gm_high"), 60_000)
+    # the tab shown again has re-synchronised its editor (its entry shows the typed value) before Undo
+    wait_value(entry, zeta0 / 2)
     # undo: the design, the Bode plot and the margins come back exactly
     page.locator(".gcs-undo button").first.click()
     drv.wait_equal(page, "flt_bode", "mag_db", mag0, 60_000)
